@@ -1,0 +1,43 @@
+# dasph: two commands do everything on a fresh machine.
+#   make test   installs (gfortran if missing, a virtual environment, the package) and runs the tests
+#   make run    installs and runs the main job
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+# meson and ninja live in the virtual environment; the editable install rebuilds from it on import
+export PATH := $(abspath $(VENV))/bin:$(PATH)
+DEPS := meson-python meson ninja numpy scipy matplotlib f90nml pytest
+
+.PHONY: setup test run bench accuracy docs clean
+
+$(VENV)/.deps: pyproject.toml Makefile
+	@command -v gfortran >/dev/null 2>&1 || { \
+	  echo "make: installing gfortran (apt-get)"; \
+	  if [ "$$(id -u)" -eq 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq gfortran; }
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(DEPS)
+	@touch $@
+
+$(VENV)/.installed: $(VENV)/.deps meson.build meson.options pyproject.toml
+	$(PY) -m pip install -q --no-build-isolation -e .
+	@touch $@
+
+setup: $(VENV)/.installed
+
+test: setup
+	$(PY) -m pytest -q
+
+run: setup
+	$(PY) -m dasph run inputs/ritter.nml --out out/ritter
+	$(PY) -m dasph run inputs/mangeney.nml --out out/mangeney
+
+accuracy: setup
+	$(PY) benchmarks/accuracy_cost.py
+
+docs: setup
+	$(PY) -m dasph.config > docs/input.md
+
+clean:
+	rm -rf build out .pytest_cache

@@ -1,0 +1,340 @@
+! Thin interface scanned by f2py (module dasph._core).  Plain subroutines with
+! C kinds, explicit shapes and an intent on every argument; every output is an
+! intent(inout) buffer owned by the Python driver, so nothing is allocated or
+! copied per call.  The physics lives in the modules these routines call.
+! Kernel arguments: family (1 poly6/spiky/viscosity, 2 Gaussian), dims (1 or 2),
+! hs (smoothing length, m).
+
+subroutine set_threads(nthreads)
+  use, intrinsic :: iso_c_binding, only: c_int
+  !$ use omp_lib, only: omp_set_num_threads
+  implicit none
+  integer(c_int), intent(in) :: nthreads
+  !$ call omp_set_num_threads(nthreads)
+end subroutine set_threads
+
+subroutine max_threads(nthreads)
+  use, intrinsic :: iso_c_binding, only: c_int
+  !$ use omp_lib, only: omp_get_max_threads
+  implicit none
+  integer(c_int), intent(out) :: nthreads
+  nthreads = 1
+  !$ nthreads = omp_get_max_threads()
+end subroutine max_threads
+
+subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use binning, only: build_cells_impl => build_cells
+  implicit none
+  integer(c_int), intent(in) :: n, ncx, ncy
+  real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs
+  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members)
+end subroutine build_cells
+
+subroutine neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                          support, cap, nstart, nbr, ntot)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use binning, only: build_neighbour_list
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap
+  real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs, support
+  integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
+  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap)
+  integer(c_int), intent(out) :: ntot
+  call build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                            support, cap, nstart, nbr, ntot)
+end subroutine neighbour_list
+
+subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, h)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: depth_sum_impl => depth_sum
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: h(nt)
+  call depth_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, h)
+end subroutine depth_sum
+
+subroutine depth_gradient_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, dhdx, dhdy)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: depth_gradient_sum_impl => depth_gradient_sum
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: dhdx(nt), dhdy(nt)
+  call depth_gradient_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, &
+                               dhdx, dhdy)
+end subroutine depth_gradient_sum
+
+subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, nbr, &
+                                 dudx, dudy, dvdx, dvdy)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: velocity_gradient_sum_impl => velocity_gradient_sum
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
+  call velocity_gradient_sum_impl(nt, n, x, y, u, v, vol, h, make_kernel(family, dims, hs), &
+                                  nstart, nbr, dudx, dudy, dvdx, dvdy)
+end subroutine velocity_gradient_sum
+
+subroutine viscous_sum(nt, n, ncap, x, y, u, v, vol, h, nu, family, dims, hs, nstart, nbr, ax, ay)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: viscous_sum_impl => viscous_sum
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu, hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: ax(nt), ay(nt)
+  call viscous_sum_impl(nt, n, x, y, u, v, vol, h, nu, make_kernel(family, dims, hs), &
+                        nstart, nbr, ax, ay)
+end subroutine viscous_sum
+
+subroutine fluid_mean_depth(i0, i1, nt, n, ncap, nfluid, x, y, h, family, dims, hs, nstart, nbr, hbar)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: fluid_mean_depth_impl => fluid_mean_depth
+  implicit none
+  integer(c_int), intent(in) :: i0, i1, nt, n, ncap, nfluid, family, dims
+  real(c_double), intent(in) :: x(n), y(n), h(nt), hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: hbar(i1 - i0 + 1)
+  call fluid_mean_depth_impl(i0, i1, nt, n, nfluid, x, y, h, make_kernel(family, dims, hs), &
+                             nstart, nbr, hbar)
+end subroutine fluid_mean_depth
+
+subroutine depth_at_points(np, px, py, n, x, y, vol, family, dims, hs, xmin, ymin, cs, ncx, ncy, &
+                           cell_start, cell_members, hp)
+  ! Kernel-sum depth at arbitrary points (grids for error norms and deposit maps).
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: kernel_t, make_kernel, depth_weight
+  use binning, only: gather_neighbours
+  implicit none
+  integer(c_int), intent(in) :: np, n, family, dims, ncx, ncy
+  real(c_double), intent(in) :: px(np), py(np), x(n), y(n), vol(n), hs, xmin, ymin, cs
+  integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
+  real(c_double), intent(inout) :: hp(np)
+  type(kernel_t) :: kern
+  integer(c_int) :: p, m, k, j
+  integer(c_int), allocatable :: buf(:)
+  real(c_double) :: acc
+
+  kern = make_kernel(family, dims, hs)
+  !$omp parallel private(buf, m, k, j, acc)
+  allocate(buf(64))
+  !$omp do schedule(static)
+  do p = 1, np
+    do
+      call gather_neighbours(px(p), py(p), n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
+                             cell_members, kern%support, int(size(buf), c_int), buf, m)
+      if (m <= size(buf)) exit
+      deallocate(buf)
+      allocate(buf(2 * m))
+    end do
+    acc = 0.0_c_double
+    do k = 1, m
+      j = buf(k)
+      acc = acc + vol(j) * depth_weight(kern, hypot(px(p) - x(j), py(p) - y(j)))
+    end do
+    hp(p) = acc
+  end do
+  !$omp end do
+  !$omp end parallel
+end subroutine depth_at_points
+
+subroutine bed_slope(n, s, m, s0, ds, theta_tab, sin_t, cos_t)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use bed_profile, only: bed_slope_impl => bed_slope
+  implicit none
+  integer(c_int), intent(in) :: n, m
+  real(c_double), intent(in) :: s(n), s0, ds, theta_tab(m)
+  real(c_double), intent(inout) :: sin_t(n), cos_t(n)
+  call bed_slope_impl(n, s, m, s0, ds, theta_tab, sin_t, cos_t)
+end subroutine bed_slope
+
+subroutine bed_curvature(n, s, m, s0, ds, kappa_tab, kappa)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use bed_profile, only: bed_curvature_impl => bed_curvature
+  implicit none
+  integer(c_int), intent(in) :: n, m
+  real(c_double), intent(in) :: s(n), s0, ds, kappa_tab(m)
+  real(c_double), intent(inout) :: kappa(n)
+  call bed_curvature_impl(n, s, m, s0, ds, kappa_tab, kappa)
+end subroutine bed_curvature
+
+subroutine zone_value(n, s, nz, edges, values, f)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use bed_profile, only: zone_value_impl => zone_value
+  implicit none
+  integer(c_int), intent(in) :: n, nz
+  real(c_double), intent(in) :: s(n), edges(max(nz - 1, 1)), values(nz)
+  real(c_double), intent(inout) :: f(n)
+  call zone_value_impl(n, s, nz, edges, values, f)
+end subroutine zone_value
+
+subroutine set_gravity(n, g, sin_t, ax, ay)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: set_gravity_impl => set_gravity
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: g, sin_t(n)
+  real(c_double), intent(inout) :: ax(n), ay(n)
+  call set_gravity_impl(n, g, sin_t, ax, ay)
+end subroutine set_gravity
+
+subroutine bed_normal_gravity(n, g, cos_t, gn)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: bed_normal_gravity_impl => bed_normal_gravity
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: g, cos_t(n)
+  real(c_double), intent(inout) :: gn(n)
+  call bed_normal_gravity_impl(n, g, cos_t, gn)
+end subroutine bed_normal_gravity
+
+subroutine add_centripetal(n, u, kappa, gn)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: add_centripetal_impl => add_centripetal
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: u(n), kappa(n)
+  real(c_double), intent(inout) :: gn(n)
+  call add_centripetal_impl(n, u, kappa, gn)
+end subroutine add_centripetal
+
+subroutine add_hydrostatic_pressure(n, gn, dhdx, dhdy, ax, ay)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: add_hydrostatic_pressure_impl => add_hydrostatic_pressure
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: gn(n), dhdx(n), dhdy(n)
+  real(c_double), intent(inout) :: ax(n), ay(n)
+  call add_hydrostatic_pressure_impl(n, gn, dhdx, dhdy, ax, ay)
+end subroutine add_hydrostatic_pressure
+
+subroutine add_earth_pressure(n, gn, kx, ky, ex, ey, dhdx, dhdy, ax, ay)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: add_earth_pressure_impl => add_earth_pressure
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: gn(n), kx(n), ky(n), ex(n), ey(n), dhdx(n), dhdy(n)
+  real(c_double), intent(inout) :: ax(n), ay(n)
+  call add_earth_pressure_impl(n, gn, kx, ky, ex, ey, dhdx, dhdy, ax, ay)
+end subroutine add_earth_pressure
+
+subroutine predict_velocity(n, dt, ax, ay, u, v)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: predict_velocity_impl => predict_velocity
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: dt, ax(n), ay(n)
+  real(c_double), intent(inout) :: u(n), v(n)
+  call predict_velocity_impl(n, dt, ax, ay, u, v)
+end subroutine predict_velocity
+
+subroutine advance_positions(n, dt, u_old, v_old, u, v, x, y)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: advance_positions_impl => advance_positions
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: dt, u_old(n), v_old(n), u(n), v(n)
+  real(c_double), intent(inout) :: x(n), y(n)
+  call advance_positions_impl(n, dt, u_old, v_old, u, v, x, y)
+end subroutine advance_positions
+
+subroutine voellmy_friction(n, dt, g, inv_xi, gn, h, tan_phi, u, v)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use voellmy, only: voellmy_friction_impl => voellmy_friction
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: dt, g, inv_xi, gn(n), h(n), tan_phi(n)
+  real(c_double), intent(inout) :: u(n), v(n)
+  call voellmy_friction_impl(n, dt, g, inv_xi, gn, h, tan_phi, u, v)
+end subroutine voellmy_friction
+
+subroutine earth_pressure_bounds(n, cos2_int, tan_b, kx, kx_act, kx_pass, ky_act, ky_pass)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use earth_pressure, only: kx_bounds, ky_bounds
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: cos2_int, tan_b(n), kx(n)
+  real(c_double), intent(inout) :: kx_act(n), kx_pass(n), ky_act(n), ky_pass(n)
+  call kx_bounds(cos2_int, tan_b, kx_act, kx_pass)
+  call ky_bounds(kx, tan_b, ky_act, ky_pass)
+end subroutine earth_pressure_bounds
+
+subroutine motion_direction(n, u, v, ex, ey)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use earth_pressure, only: motion_direction_impl => motion_direction
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: u(n), v(n)
+  real(c_double), intent(inout) :: ex(n), ey(n)
+  call motion_direction_impl(n, u, v, ex, ey)
+end subroutine motion_direction
+
+subroutine earth_pressure_update(n, dt, stiffness, cos2_int, tan_b, ex, ey, dudx, dudy, dvdx, dvdy, &
+                                 kx, ky)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use earth_pressure, only: earth_pressure_update_impl => earth_pressure_update
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: dt, stiffness, cos2_int, tan_b(n), ex(n), ey(n)
+  real(c_double), intent(in) :: dudx(n), dudy(n), dvdx(n), dvdy(n)
+  real(c_double), intent(inout) :: kx(n), ky(n)
+  call earth_pressure_update_impl(n, dt, stiffness, cos2_int, tan_b, ex, ey, dudx, dudy, dvdx, dvdy, &
+                                  kx, ky)
+end subroutine earth_pressure_update
+
+subroutine max_signal_speed(n, u, v, kx, ky, gn, h, c)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use timestep, only: max_signal_speed_impl => max_signal_speed
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: u(n), v(n), kx(n), ky(n), gn(n), h(n)
+  real(c_double), intent(out) :: c
+  c = max_signal_speed_impl(n, u, v, kx, ky, gn, h)
+end subroutine max_signal_speed
+
+subroutine count_nonfinite(n, a, bad)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use timestep, only: count_nonfinite_impl => count_nonfinite
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: a(n)
+  integer(c_int), intent(out) :: bad
+  bad = count_nonfinite_impl(n, a)
+end subroutine count_nonfinite
+
+subroutine mean_plan_spacing(n, vol, h, a)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use timestep, only: mean_plan_spacing_impl => mean_plan_spacing
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: vol(n), h(n)
+  real(c_double), intent(out) :: a
+  a = mean_plan_spacing_impl(n, vol, h)
+end subroutine mean_plan_spacing
+
+subroutine kernel_values(nr, r, family, dims, hs, w, grad_factor, lap)
+  ! W(r), (dW/dr)/r and lap W at distances r, for tests and plots.
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: kernel_t, make_kernel, depth_weight, gradient_factor, laplacian_weight
+  implicit none
+  integer(c_int), intent(in) :: nr, family, dims
+  real(c_double), intent(in) :: r(nr), hs
+  real(c_double), intent(inout) :: w(nr), grad_factor(nr), lap(nr)
+  type(kernel_t) :: kern
+  kern = make_kernel(family, dims, hs)
+  w = depth_weight(kern, r)
+  grad_factor = gradient_factor(kern, r)
+  lap = laplacian_weight(kern, r)
+end subroutine kernel_values

@@ -1,0 +1,144 @@
+!> Neighbour binning: cell lists of side >= the kernel support, built by a
+!> counting sort, and per-particle neighbour lists in compressed-row form.
+!>
+!> Particles are binned on a regular grid of `ncx * ncy` cells (ncy = 1 in 1-D,
+!> where every y is zero).  `cell_start(c) .. cell_start(c+1)-1` indexes the
+!> particles of cell c in `cell_members`, so each cell is one contiguous range.
+!> A pair is a neighbour pair when r < support; the cell side is the support
+!> enlarged by a relative 1e-12 so that rounding in the cell index can never
+!> separate a pair by two cells (pairs exactly at r = support are excluded
+!> everywhere, matching the kernels, which are zero there).
+module binning
+  use dasph_kinds, only: dp, ip, lp
+  implicit none
+  private
+  public :: cell_side, build_cells, gather_neighbours, build_neighbour_list
+
+contains
+
+  !> Cell side used for a kernel support radius (m).
+  pure function cell_side(support) result(cs)
+    real(dp), intent(in) :: support
+    real(dp) :: cs
+    cs = support * (1.0_dp + 1.0e-12_dp)
+  end function cell_side
+
+  !> Cell of each particle and the cell-ordered particle list (counting sort, O(N)).
+  subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members)
+    integer(ip), intent(in) :: n, ncx, ncy
+    real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs
+    integer(ip), intent(out) :: cell_of(n)
+    integer(ip), intent(out) :: cell_start(ncx * ncy + 1)
+    integer(ip), intent(out) :: cell_members(n)
+    integer(ip) :: i, c, ix, iy, ncell
+    real(dp) :: inv_cs
+
+    ncell = ncx * ncy
+    inv_cs = 1.0_dp / cs
+    cell_start = 0
+    do i = 1, n
+      ix = min(max(int((x(i) - xmin) * inv_cs), 0), ncx - 1)
+      iy = min(max(int((y(i) - ymin) * inv_cs), 0), ncy - 1)
+      c = ix + ncx * iy + 1
+      cell_of(i) = c
+      cell_start(c + 1) = cell_start(c + 1) + 1
+    end do
+    cell_start(1) = 1
+    do c = 1, ncell
+      cell_start(c + 1) = cell_start(c + 1) + cell_start(c)
+    end do
+    ! Fill in particle order so each cell lists its particles in ascending index.
+    block
+      integer(ip), allocatable :: fill(:)
+      allocate(fill(ncell))
+      fill(:) = cell_start(1:ncell)
+      do i = 1, n
+        c = cell_of(i)
+        cell_members(fill(c)) = i
+        fill(c) = fill(c) + 1
+      end do
+    end block
+  end subroutine build_cells
+
+  !> Particles within `support` of the point (px, py).  Writes at most `cap`
+  !> indices to buf; m returns the number found (which may exceed cap).
+  pure subroutine gather_neighbours(px, py, n, x, y, xmin, ymin, cs, ncx, ncy, &
+                                    cell_start, cell_members, support, cap, buf, m)
+    real(dp), intent(in) :: px, py, xmin, ymin, cs, support
+    integer(ip), intent(in) :: n, ncx, ncy, cap
+    real(dp), intent(in) :: x(n), y(n)
+    integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
+    integer(ip), intent(inout) :: buf(cap)
+    integer(ip), intent(out) :: m
+    integer(ip) :: ix, iy, jx, jy, c, k, j
+    real(dp) :: dx, dy, s2, inv_cs
+
+    inv_cs = 1.0_dp / cs
+    s2 = support * support
+    ix = int(floor((px - xmin) * inv_cs))
+    iy = int(floor((py - ymin) * inv_cs))
+    m = 0
+    do jy = max(iy - 1, 0), min(iy + 1, ncy - 1)
+      do jx = max(ix - 1, 0), min(ix + 1, ncx - 1)
+        c = jx + ncx * jy + 1
+        do k = cell_start(c), cell_start(c + 1) - 1
+          j = cell_members(k)
+          dx = px - x(j)
+          dy = py - y(j)
+          if (dx * dx + dy * dy < s2) then
+            m = m + 1
+            if (m <= cap) buf(m) = j
+          end if
+        end do
+      end do
+    end do
+  end subroutine gather_neighbours
+
+  !> Neighbour lists of the first nt particles among all n (self included).
+  !> nbr(nstart(i) : nstart(i+1)-1) are the neighbours of i, ascending by cell.
+  !> If the lists need more than cap entries nothing is filled and ntot returns
+  !> the size needed (the caller grows nbr and calls again); ntot = -1 when the
+  !> pair count would overflow 32-bit indices.
+  subroutine build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
+                                  cell_members, support, cap, nstart, nbr, ntot)
+    integer(ip), intent(in) :: nt, n, ncx, ncy, cap
+    real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs, support
+    integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
+    integer(ip), intent(out) :: nstart(nt + 1)
+    integer(ip), intent(inout) :: nbr(cap)
+    integer(ip), intent(out) :: ntot
+    integer(ip) :: i, m, nothing(1)
+    integer(ip), allocatable :: ncount(:)
+    integer(lp) :: total
+
+    allocate(ncount(nt))
+
+    !$omp parallel do schedule(static) private(m, nothing)
+    do i = 1, nt
+      call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
+                             cell_start, cell_members, support, 0_ip, nothing, m)
+      ncount(i) = m
+    end do
+    !$omp end parallel do
+    total = sum(int(ncount, lp))
+    if (total > int(huge(1_ip), lp) - 1) then
+      ntot = -1
+      return
+    end if
+    nstart(1) = 1
+    do i = 1, nt
+      nstart(i + 1) = nstart(i) + ncount(i)
+    end do
+    ntot = nstart(nt + 1) - 1
+    if (ntot > cap) return
+
+    !$omp parallel do schedule(static) private(m)
+    do i = 1, nt
+      call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
+                             cell_start, cell_members, support, ncount(i), &
+                             nbr(nstart(i)), m)
+    end do
+    !$omp end parallel do
+  end subroutine build_neighbour_list
+
+end module binning

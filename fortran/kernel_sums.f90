@@ -1,0 +1,162 @@
+!> Kernel sums over precomputed neighbour lists (see `binning`).
+!>
+!> Each sum loops over target particles i = 1..nt and their neighbours; every
+!> particle accumulates only its own result, in list order, so results do not
+!> depend on the number of OpenMP threads.  Indices above nt (ghost particles,
+!> periodic copies) contribute as neighbours only.
+module kernel_sums
+  use dasph_kinds, only: dp, ip
+  use kernels, only: kernel_t, depth_weight, gradient_factor, laplacian_weight
+  implicit none
+  private
+  public :: depth_sum, depth_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
+
+contains
+
+  !> Flow depth h_i = sum_j V_j W(r_ij), self included (m).
+  subroutine depth_sum(nt, n, x, y, vol, kern, nstart, nbr, h)
+    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), vol(n)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(out) :: h(nt)
+    integer(ip) :: i, k, j
+    real(dp) :: acc, dx, dy
+
+    !$omp parallel do schedule(static) private(k, j, acc, dx, dy)
+    do i = 1, nt
+      acc = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        acc = acc + vol(j) * depth_weight(kern, sqrt(dx * dx + dy * dy))
+      end do
+      h(i) = acc
+    end do
+    !$omp end parallel do
+  end subroutine depth_sum
+
+  !> Depth gradient grad h_i = sum_j V_j grad_i W_spiky(r_ij) (dimensionless).
+  subroutine depth_gradient_sum(nt, n, x, y, vol, kern, nstart, nbr, dhdx, dhdy)
+    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), vol(n)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(out) :: dhdx(nt), dhdy(nt)
+    integer(ip) :: i, k, j
+    real(dp) :: gx, gy, dx, dy, f
+
+    !$omp parallel do schedule(static) private(k, j, gx, gy, dx, dy, f)
+    do i = 1, nt
+      gx = 0.0_dp
+      gy = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        f = vol(j) * gradient_factor(kern, sqrt(dx * dx + dy * dy))
+        gx = gx + f * dx
+        gy = gy + f * dy
+      end do
+      dhdx(i) = gx
+      dhdy(i) = gy
+    end do
+    !$omp end parallel do
+  end subroutine depth_gradient_sum
+
+  !> Velocity gradient G_ab = dU_a/dx_b = (1/h_i) sum_j V_j (U_j - U_i)_a d_b W_ij (1/s).
+  subroutine velocity_gradient_sum(nt, n, x, y, u, v, vol, h, kern, nstart, nbr, &
+                                   dudx, dudy, dvdx, dvdy)
+    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(out) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
+    integer(ip) :: i, k, j
+    real(dp) :: dx, dy, f, du, dv, axx, axy, ayx, ayy
+
+    !$omp parallel do schedule(static) private(k, j, dx, dy, f, du, dv, axx, axy, ayx, ayy)
+    do i = 1, nt
+      axx = 0.0_dp; axy = 0.0_dp; ayx = 0.0_dp; ayy = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        f = vol(j) * gradient_factor(kern, sqrt(dx * dx + dy * dy))
+        du = u(j) - u(i)
+        dv = v(j) - v(i)
+        axx = axx + du * f * dx
+        axy = axy + du * f * dy
+        ayx = ayx + dv * f * dx
+        ayy = ayy + dv * f * dy
+      end do
+      if (h(i) > 0.0_dp) then
+        dudx(i) = axx / h(i); dudy(i) = axy / h(i)
+        dvdx(i) = ayx / h(i); dvdy(i) = ayy / h(i)
+      else
+        dudx(i) = 0.0_dp; dudy(i) = 0.0_dp; dvdx(i) = 0.0_dp; dvdy(i) = 0.0_dp
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine velocity_gradient_sum
+
+  !> Adds the Newtonian viscous acceleration nu/h_i sum_j V_j (U_j - U_i) lap W_ij (m/s^2).
+  subroutine viscous_sum(nt, n, x, y, u, v, vol, h, nu, kern, nstart, nbr, ax, ay)
+    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(inout) :: ax(nt), ay(nt)
+    integer(ip) :: i, k, j
+    real(dp) :: dx, dy, w, su, sv
+
+    !$omp parallel do schedule(static) private(k, j, dx, dy, w, su, sv)
+    do i = 1, nt
+      su = 0.0_dp
+      sv = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        w = vol(j) * laplacian_weight(kern, sqrt(dx * dx + dy * dy))
+        su = su + (u(j) - u(i)) * w
+        sv = sv + (v(j) - v(i)) * w
+      end do
+      if (h(i) > 0.0_dp) then
+        ax(i) = ax(i) + nu * su / h(i)
+        ay(i) = ay(i) + nu * sv / h(i)
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine viscous_sum
+
+  !> Kernel-weighted mean depth of the fluid neighbours (indices <= nfluid) of
+  !> particles i0..i1: hbar_i = sum_j h_j W_ij / sum_j W_ij (eq. 36; 0 if none).
+  subroutine fluid_mean_depth(i0, i1, nt, n, nfluid, x, y, h, kern, nstart, nbr, hbar)
+    integer(ip), intent(in) :: i0, i1, nt, n, nfluid, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), h(nt)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(out) :: hbar(i0:i1)
+    integer(ip) :: i, k, j
+    real(dp) :: dx, dy, w, sw, swh
+
+    !$omp parallel do schedule(static) private(k, j, dx, dy, w, sw, swh)
+    do i = i0, i1
+      sw = 0.0_dp
+      swh = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        if (j > nfluid) cycle
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        w = depth_weight(kern, sqrt(dx * dx + dy * dy))
+        sw = sw + w
+        swh = swh + w * h(j)
+      end do
+      if (sw > 0.0_dp) then
+        hbar(i) = swh / sw
+      else
+        hbar(i) = 0.0_dp
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine fluid_mean_depth
+
+end module kernel_sums

@@ -1,0 +1,58 @@
+!> Time-step control helpers (PHYSICS.md s. 7).  The driver combines them:
+!> dt = min(cfl l / max_signal_speed, viscous limit, 1.1 dt_prev, dt_max).
+module timestep
+  use dasph_kinds, only: dp, ip
+  use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
+  implicit none
+  private
+  public :: max_signal_speed, count_nonfinite, mean_plan_spacing
+
+contains
+
+  !> max_p (|U_p| + sqrt(k_p gn_p h_p)) with k_p = max(kx, ky, 1) (m/s).
+  function max_signal_speed(n, u, v, kx, ky, gn, h) result(c)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: u(n), v(n), kx(n), ky(n), gn(n), h(n)
+    real(dp) :: c
+    integer(ip) :: i
+    real(dp) :: k
+
+    c = 0.0_dp
+    !$omp parallel do schedule(static) private(k) reduction(max:c)
+    do i = 1, n
+      k = max(kx(i), ky(i), 1.0_dp)
+      c = max(c, sqrt(u(i) * u(i) + v(i) * v(i)) + sqrt(max(k * gn(i) * h(i), 0.0_dp)))
+    end do
+    !$omp end parallel do
+  end function max_signal_speed
+
+  !> Number of non-finite entries (NaN or Inf) in a.
+  function count_nonfinite(n, a) result(bad)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: a(n)
+    integer(ip) :: bad, i
+
+    bad = 0
+    !$omp parallel do schedule(static) reduction(+:bad)
+    do i = 1, n
+      if (.not. ieee_is_finite(a(i))) bad = bad + 1
+    end do
+    !$omp end parallel do
+  end function count_nonfinite
+
+  !> Mean plan area (2-D, m^2) or length (1-D, m) per particle, mean(V/h).
+  !> Summed serially in particle order so it is bit-identical for any thread count.
+  function mean_plan_spacing(n, vol, h) result(a)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: vol(n), h(n)
+    real(dp) :: a
+    integer(ip) :: i
+
+    a = 0.0_dp
+    do i = 1, n
+      a = a + vol(i) / h(i)
+    end do
+    a = a / real(n, dp)
+  end function mean_plan_spacing
+
+end module timestep

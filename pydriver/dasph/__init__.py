@@ -1,0 +1,7 @@
+"""dasph: depth-averaged SPH for debris flows, debris floods and water spreading in
+debris basins (after Goodwin & Choi).  The compiled core (``dasph._core``) is
+private; use the driver: :func:`dasph.config.load_scene`,
+:class:`dasph.solver.Simulation`, :func:`dasph.runner.run_scene`, or the
+``dasph`` command line."""
+
+__version__ = "0.1.0"

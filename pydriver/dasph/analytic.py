@@ -1,0 +1,90 @@
+"""Analytic dam-break references (PHYSICS.md s. 10) and the error norm E."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def ritter_depth(x, t, h0, g=9.81):
+    """Frictionless dam break (Ritter 1892), dam at x = 0 at t = 0 (m)."""
+    x = np.asarray(x, float)
+    c0 = math.sqrt(g * h0)
+    if t <= 0:
+        return np.where(x < 0, h0, 0.0)
+    h = (2 * c0 - x / t) ** 2 / (9 * g)
+    return np.where(x <= -c0 * t, h0, np.where(x >= 2 * c0 * t, 0.0, h))
+
+
+def ritter_velocity(x, t, h0, g=9.81):
+    x = np.asarray(x, float)
+    c0 = math.sqrt(g * h0)
+    u = 2.0 / 3.0 * (c0 + x / t)
+    return np.where(x <= -c0 * t, 0.0, np.where(x >= 2 * c0 * t, 0.0, u))
+
+
+def mangeney_params(h0, theta_deg, delta_deg, g=9.81):
+    th, de = math.radians(theta_deg), math.radians(delta_deg)
+    gn = g * math.cos(th)
+    c0 = math.sqrt(gn * h0)
+    m0 = gn * (math.tan(th) - math.tan(de))
+    return gn, c0, m0
+
+
+def mangeney_depth(x, t, h0, theta_deg, delta_deg, g=9.81):
+    """Frictional dam break on an incline (Mangeney et al. 2000): Ritter in a frame
+    accelerating at m0 = g cos(theta) (tan(theta) - tan(delta)) (m)."""
+    gn, c0, m0 = mangeney_params(h0, theta_deg, delta_deg, g)
+    x = np.asarray(x, float)
+    if t <= 0:
+        return np.where(x < 0, h0, 0.0)
+    xi = x / t
+    h = (2 * c0 - xi + 0.5 * m0 * t) ** 2 / (9 * gn)
+    return np.where(xi <= 0.5 * m0 * t - c0, h0, np.where(xi >= 0.5 * m0 * t + 2 * c0, 0.0, h))
+
+
+def mangeney_velocity(x, t, h0, theta_deg, delta_deg, g=9.81):
+    gn, c0, m0 = mangeney_params(h0, theta_deg, delta_deg, g)
+    xi = np.asarray(x, float) / t
+    u = 2.0 / 3.0 * (c0 + xi + m0 * t)
+    return np.where(xi <= 0.5 * m0 * t - c0, m0 * t, np.where(xi >= 0.5 * m0 * t + 2 * c0, 0.0, u))
+
+
+class DamBreak:
+    """One analytic reference: depth(x, t) and the wave region at time t."""
+
+    def __init__(self, kind, h0, g=9.81, theta_deg=0.0, delta_deg=0.0):
+        self.kind, self.h0, self.g = kind, h0, g
+        self.theta, self.delta = theta_deg, delta_deg
+        if kind == "ritter":
+            self.c0, self.m0 = math.sqrt(g * h0), 0.0
+        else:
+            _, self.c0, self.m0 = mangeney_params(h0, theta_deg, delta_deg, g)
+
+    def depth(self, x, t):
+        if self.kind == "ritter":
+            return ritter_depth(x, t, self.h0, self.g)
+        return mangeney_depth(x, t, self.h0, self.theta, self.delta, self.g)
+
+    def velocity(self, x, t):
+        if self.kind == "ritter":
+            return ritter_velocity(x, t, self.h0, self.g)
+        return mangeney_velocity(x, t, self.h0, self.theta, self.delta, self.g)
+
+    def wave_region(self, t):
+        """[tail, front] of the wave: x from -c0 t to 2 c0 t, shifted by m0 t^2 / 2."""
+        shift = 0.5 * self.m0 * t * t
+        return shift - self.c0 * t, shift + 2 * self.c0 * t
+
+
+def error_norm(depth_fn, ref: DamBreak, t, n=4001):
+    """E = int |h - h_exact| dx / (h0 3 c0 t) over the wave region [-c0 t, 2 c0 t].
+
+    depth_fn(x) evaluates the SPH depth (the kernel sum) at points x.  The
+    integral runs over the wave region (the part the finite reservoir cannot
+    feel yet) by the trapezoidal rule on n points.
+    """
+    a, b = ref.wave_region(t)
+    x = np.linspace(a, b, n)
+    err = np.abs(depth_fn(x) - ref.depth(x, t))
+    return float(np.trapezoid(err, x) / (ref.h0 * 3 * ref.c0 * t))

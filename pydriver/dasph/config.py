@@ -1,0 +1,426 @@
+"""Scene files: the namelist schema, parsing with f90nml, and validation.
+
+The schema below is the one place where every group and key is defined, with
+its type, units, default and meaning; ``docs/input.md`` is generated from it
+(``python -m dasph.config > docs/input.md``) and a test keeps the two in step.
+A scene is parsed into one frozen dataclass per group; unknown groups or keys,
+wrong types and out-of-range values raise :class:`InputError`, which names the
+file, the group and the key.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import f90nml
+
+NONE = object()  # marks a key with no default (absent unless given)
+
+
+class InputError(ValueError):
+    """Bad scene input; the message names the file, group and key."""
+
+    def __init__(self, path, group, key, message):
+        self.path, self.group, self.key = str(path), group, key
+        where = f"{self.path}"
+        if group:
+            where += f": &{group}"
+            if key:
+                where += f" {key}"
+        super().__init__(f"{where}: {message}")
+
+
+@dataclass(frozen=True)
+class Key:
+    name: str
+    kind: str               # 'float' | 'int' | 'bool' | 'str' | 'floats'
+    default: Any
+    units: str
+    meaning: str
+    choices: tuple = ()
+    minimum: float | None = None   # inclusive
+    maximum: float | None = None   # inclusive
+    positive: bool = False         # strictly > 0
+
+
+def _k(name, kind, default, units, meaning, **kw):
+    return Key(name, kind, default, units, meaning, **kw)
+
+
+SCHEMA: dict[str, list[Key]] = {
+    "scene": [
+        _k("title", "str", "untitled scene", "-", "free text, copied to every output"),
+        _k("dims", "int", 1, "-", "1: quasi-2-D (1-D kernels along s); 2: quasi-3-D (2-D kernels in s, y)",
+           choices=(1, 2)),
+        _k("handover", "bool", False, "-",
+           "dims = 2 only: run the channel phase in 1-D and hand over to 2-D when the front reaches channel_end"),
+        _k("t_end", "float", 4.0, "s", "simulated time after release (after the gate opens, where there is a gate)",
+           positive=True),
+        _k("g", "float", 9.81, "m/s^2", "gravitational acceleration", positive=True),
+        _k("analytic", "str", "none", "-",
+           "analytic reference compared at every snapshot: 'ritter' | 'mangeney' | 'none'",
+           choices=("none", "ritter", "mangeney")),
+    ],
+    "material": [
+        _k("rheology", "str", "frictionless", "-", "'frictionless' | 'voellmy' | 'viscous'",
+           choices=("frictionless", "voellmy", "viscous")),
+        _k("rho", "float", 1000.0, "kg/m^3", "bulk density", positive=True),
+        _k("phi_bed", "floats", NONE, "deg",
+           "basal friction angle (voellmy); one value, or one per topography segment", minimum=0.0, maximum=89.0),
+        _k("r_u", "float", 0.0, "-", "pore-pressure ratio: tan(phi_eff) = (1 - r_u) tan(phi_bed)",
+           minimum=0.0, maximum=0.999),
+        _k("xi", "float", 0.0, "m/s^2", "Voellmy turbulence coefficient; 0 = no turbulent term", minimum=0.0),
+        _k("mu", "float", NONE, "Pa s", "dynamic viscosity (viscous)", positive=True),
+        _k("earth_pressure", "bool", False, "-",
+           ".true.: strain-based k_x, k_y between active/passive bounds (voellmy only); .false.: k = 1"),
+        _k("phi_int", "float", NONE, "deg", "internal friction angle (earth_pressure)", positive=True, maximum=89.0),
+        _k("stiffness", "float", 200.0, "-", "earth-pressure stiffness C", positive=True),
+    ],
+    "topography": [
+        _k("seg_length", "floats", [1000.0], "m", "length of each straight segment along the bed", positive=True),
+        _k("seg_slope", "floats", [0.0], "deg", "inclination of each segment (downslope positive)",
+           minimum=-60.0, maximum=60.0),
+        _k("s_start", "float", -500.0, "m", "s of the upstream end of the first segment"),
+        _k("transition", "str", "arc", "-", "how segments join: 'kink' | 'arc' | 'spline'",
+           choices=("kink", "arc", "spline")),
+        _k("radius", "float", 10.0, "m",
+           "arc radius (arc); for 'spline' the transition has the same length radius*|dtheta|", positive=True),
+        _k("channel_end", "float", 1.0e30, "m", "s of the channel mouth; walls and periodic sides stop there"),
+        _k("channel_width", "float", 2.0, "m", "dims = 2: width of the channel (y from -w/2 to w/2)", positive=True),
+        _k("basin_width", "float", 20.0, "m", "dims = 2: width of the unconfined runout region past the mouth",
+           positive=True),
+    ],
+    "release": [
+        _k("kind", "str", "box", "-", "'box' | 'file'", choices=("box", "file")),
+        _k("s_min", "float", -200.0, "m", "box: upstream end of the release along s"),
+        _k("s_max", "float", 0.0, "m", "box: downstream end of the release along s"),
+        _k("y_min", "float", -1.0, "m", "box, dims = 2: extent across"),
+        _k("y_max", "float", 1.0, "m", "box, dims = 2: extent across"),
+        _k("depth", "float", 10.0, "m", "box: uniform depth", positive=True),
+        _k("spacing", "float", NONE, "m", "lattice spacing (give spacing or n_particles)", positive=True),
+        _k("n_particles", "int", NONE, "-", "box: number of particles (sets spacing); give spacing or this",
+           positive=True),
+        _k("file", "str", NONE, "-", "file: CSV lattice s,h (dims 1) or s,y,h (dims 2), relative to the scene"),
+        _k("u0", "float", 0.0, "m/s", "initial velocity along s"),
+    ],
+    "boundaries": [
+        _k("back_wall", "bool", False, "-", "ghost-particle wall at s_min of the release"),
+        _k("gate", "bool", False, "-", "ghost-particle gate at s_max of the release, removed after settling"),
+        _k("settle_time", "float", 0.0, "s",
+           "time the mass settles behind the closed gate before it opens (gate = .true.)", minimum=0.0),
+        _k("wall_thickness", "float", 2.0, "l_0", "ghost wall thickness in initial smoothing lengths",
+           minimum=1.0),
+        _k("periodic_sides", "bool", False, "-", "dims = 2: periodic side boundaries for s < channel_end"),
+    ],
+    "numerics": [
+        _k("B", "float", 10.0, "-", "smoothing-length coefficient (l = B particle spacings)", minimum=2.0),
+        _k("cfl", "float", 0.1, "-", "CFL number: dt = cfl l / max(|U| + sqrt(k g_n h))",
+           positive=True, maximum=0.5),
+        _k("dt_max", "float", 0.05, "s", "largest time step", positive=True),
+        _k("dt_min", "float", 1.0e-8, "s", "smallest time step; below it the run stops with a diagnostic",
+           positive=True),
+        _k("dt_growth", "float", 1.1, "-", "largest ratio of one step to the previous", minimum=1.0),
+        _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
+           choices=("poly6", "gaussian")),
+        _k("threads", "int", 0, "-", "OpenMP threads; 0 = all available", minimum=0),
+    ],
+    "output": [
+        _k("times", "floats", NONE, "s", "snapshot times (t = 0 and t_end are always written)", minimum=0.0),
+        _k("every", "float", NONE, "s", "snapshot interval, instead of times", positive=True),
+        _k("dir", "str", "out/scene", "-", "default output folder (the command line's --out wins)"),
+        _k("plots", "bool", True, "-", "draw the scene's plots after the run"),
+    ],
+}
+
+
+def _group_class(group: str):
+    fields_ = []
+    for key in SCHEMA[group]:
+        default = None if key.default is NONE else key.default
+        if isinstance(default, list):
+            fields_.append((key.name, Any, field(default_factory=lambda d=default: list(d))))
+        else:
+            fields_.append((key.name, Any, field(default=default)))
+    return dataclasses.make_dataclass(group.capitalize(), fields_, frozen=True)
+
+
+GROUP_CLASSES = {g: _group_class(g) for g in SCHEMA}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A fully parsed and validated scene: one typed object per namelist group."""
+    scene: Any
+    material: Any
+    topography: Any
+    release: Any
+    boundaries: Any
+    numerics: Any
+    output: Any
+    path: Path = Path("<memory>")
+
+    def given(self) -> dict:
+        """Every key with the value used, as {group: {key: value}} (None omitted)."""
+        out = {}
+        for g in SCHEMA:
+            obj = getattr(self, g)
+            out[g] = {k.name: getattr(obj, k.name) for k in SCHEMA[g] if getattr(obj, k.name) is not None}
+        return out
+
+
+def _key_map(group):
+    return {k.name.lower(): k for k in SCHEMA[group]}
+
+
+def _suggest(name, options):
+    close = difflib.get_close_matches(name, options, n=1, cutoff=0.5)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _coerce(path, group, key: Key, value):
+    def bad(expected):
+        raise InputError(path, group, key.name, f"expected {expected}, got {value!r}")
+
+    if key.kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            bad("a number")
+        value = float(value)
+        if not math.isfinite(value):
+            bad("a finite number")
+        _check_range(path, group, key, value)
+        return value
+    if key.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                bad("an integer")
+        _check_range(path, group, key, value)
+        if key.choices and value not in key.choices:
+            raise InputError(path, group, key.name, f"must be one of {list(key.choices)}, got {value}")
+        return value
+    if key.kind == "bool":
+        if not isinstance(value, bool):
+            bad("a logical (.true. or .false.)")
+        return value
+    if key.kind == "str":
+        if not isinstance(value, str):
+            bad("a quoted string")
+        if key.choices:
+            v = value.strip().lower()
+            if v not in key.choices:
+                raise InputError(path, group, key.name,
+                                 f"must be one of {list(key.choices)}, got '{value}'" + _suggest(v, key.choices))
+            return v
+        return value
+    if key.kind == "floats":
+        items = value if isinstance(value, list) else [value]
+        if not items or any(v is None for v in items):
+            bad("one or more numbers")
+        out = []
+        for v in items:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                bad("one or more numbers")
+            _check_range(path, group, key, float(v))
+            out.append(float(v))
+        return out
+    raise AssertionError(key.kind)
+
+
+def _check_range(path, group, key: Key, value):
+    if key.positive and not value > 0:
+        raise InputError(path, group, key.name, f"must be > 0 ({key.units}), got {value}")
+    if key.minimum is not None and value < key.minimum:
+        raise InputError(path, group, key.name, f"must be >= {key.minimum} ({key.units}), got {value}")
+    if key.maximum is not None and value > key.maximum:
+        raise InputError(path, group, key.name, f"must be <= {key.maximum} ({key.units}), got {value}")
+
+
+def _read_namelist(path: Path):
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputError(path, None, None, f"cannot read the scene file ({exc.strerror})") from None
+    parser = f90nml.Parser()
+    try:
+        nml = parser.reads(text)
+    except Exception as exc:  # f90nml raises several types for syntax errors
+        raise InputError(path, None, None, f"namelist syntax error: {exc}") from None
+    return nml
+
+
+def parse_override(text: str):
+    """'group.key=value' from the command line, value in namelist syntax."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise InputError("--set", None, None, f"expected group.key=value, got '{text}'")
+    lhs, rhs = text.split("=", 1)
+    group, key = lhs.strip().split(".", 1)
+    try:
+        nml = f90nml.reads(f"&{group}\n {key} = {rhs}\n/\n")
+    except Exception as exc:
+        raise InputError("--set", group, key, f"cannot parse value '{rhs}': {exc}") from None
+    return group.lower(), key.lower(), nml[group.lower()][key.lower()]
+
+
+def load_scene(path, overrides: list[str] | tuple = ()) -> Scene:
+    """Parse, type-check and validate a scene file (plus --set overrides)."""
+    path = Path(path)
+    nml = _read_namelist(path)
+    raw: dict[str, dict] = {g: {} for g in SCHEMA}
+    for group, content in nml.items():
+        if group not in SCHEMA:
+            raise InputError(path, group, None, "unknown group" + _suggest(group, list(SCHEMA)))
+        if isinstance(content, list):
+            raise InputError(path, group, None, "group given more than once")
+        for key, value in content.items():
+            raw[group][key] = value
+    for item in overrides:
+        group, key, value = parse_override(item)
+        if group not in SCHEMA:
+            raise InputError("--set", group, None, "unknown group" + _suggest(group, list(SCHEMA)))
+        raw[group][key] = value
+    return build_scene(raw, path)
+
+
+def build_scene(raw: dict, path=Path("<memory>")) -> Scene:
+    """Scene from {group: {key: value}} (keys case-insensitive), validated."""
+    groups = {}
+    for group in SCHEMA:
+        kmap = _key_map(group)
+        values = {}
+        for key, value in raw.get(group, {}).items():
+            k = kmap.get(key.lower())
+            if k is None:
+                raise InputError(path, group, key, "unknown key" + _suggest(key.lower(), list(kmap)))
+            values[k.name] = _coerce(path, group, k, value)
+        try:
+            groups[group] = GROUP_CLASSES[group](**values)
+        except TypeError as exc:  # pragma: no cover - schema and class are built together
+            raise InputError(path, group, None, str(exc)) from None
+    unknown = set(raw) - set(SCHEMA)
+    if unknown:
+        g = sorted(unknown)[0]
+        raise InputError(path, g, None, "unknown group" + _suggest(g, list(SCHEMA)))
+    scene = Scene(path=path, **groups)
+    return validate(scene)
+
+
+def _replace(scene: Scene, group: str, **changes) -> Scene:
+    return dataclasses.replace(scene, **{group: dataclasses.replace(getattr(scene, group), **changes)})
+
+
+def validate(sc: Scene) -> Scene:
+    """Cross-key checks; returns the scene with derived values resolved."""
+    p = sc.path
+    m, t, r, b, nm, o = sc.material, sc.topography, sc.release, sc.boundaries, sc.numerics, sc.output
+    dims = sc.scene.dims
+
+    if len(t.seg_slope) != len(t.seg_length):
+        raise InputError(p, "topography", "seg_slope",
+                         f"has {len(t.seg_slope)} values but seg_length has {len(t.seg_length)}")
+    if m.rheology == "voellmy":
+        if m.phi_bed is None:
+            raise InputError(p, "material", "phi_bed", "is required for rheology = 'voellmy'")
+        if len(m.phi_bed) not in (1, len(t.seg_length)):
+            raise InputError(p, "material", "phi_bed",
+                             f"needs 1 value or one per topography segment ({len(t.seg_length)}), "
+                             f"got {len(m.phi_bed)}")
+    if m.rheology == "viscous" and m.mu is None:
+        raise InputError(p, "material", "mu", "is required for rheology = 'viscous'")
+    if m.earth_pressure:
+        if m.rheology != "voellmy":
+            raise InputError(p, "material", "earth_pressure",
+                             "applies to frictional materials only (rheology = 'voellmy'); fluids have k = 1")
+        if m.phi_int is None:
+            raise InputError(p, "material", "phi_int", "is required when earth_pressure = .true.")
+        over = [phi for phi in m.phi_bed if _phi_eff(phi, m.r_u) > m.phi_int]
+        if over:
+            warnings.warn(f"{p}: &material phi_bed: effective basal friction {over} deg exceeds phi_int = "
+                          f"{m.phi_int} deg; the earth-pressure bounds use phi_b = phi_int there",
+                          stacklevel=2)
+
+    if r.kind == "box":
+        if not r.s_max > r.s_min:
+            raise InputError(p, "release", "s_max", f"must exceed s_min ({r.s_min}), got {r.s_max}")
+        if dims == 2 and not r.y_max > r.y_min:
+            raise InputError(p, "release", "y_max", f"must exceed y_min ({r.y_min}), got {r.y_max}")
+        if (r.spacing is None) == (r.n_particles is None):
+            raise InputError(p, "release", "spacing", "give exactly one of spacing and n_particles")
+        if r.n_particles is not None:
+            if dims == 1:
+                spacing = (r.s_max - r.s_min) / r.n_particles
+            else:
+                spacing = math.sqrt((r.s_max - r.s_min) * (r.y_max - r.y_min) / r.n_particles)
+            sc = _replace(sc, "release", spacing=spacing, n_particles=None)
+            r = sc.release
+        n_s = (r.s_max - r.s_min) / r.spacing
+        if n_s < 1.0:
+            raise InputError(p, "release", "spacing", f"is larger than the release ({r.s_max - r.s_min} m)")
+    else:
+        if r.file is None:
+            raise InputError(p, "release", "file", "is required for kind = 'file'")
+        if r.spacing is None:
+            raise InputError(p, "release", "spacing", "is required for kind = 'file' (the lattice spacing)")
+        f = (Path(p).parent / r.file)
+        if not f.is_file():
+            raise InputError(p, "release", "file", f"release file '{f}' does not exist")
+
+    if nm.dt_min >= nm.dt_max:
+        raise InputError(p, "numerics", "dt_min", f"must be below dt_max ({nm.dt_max}), got {nm.dt_min}")
+    if o.times is not None and o.every is not None:
+        raise InputError(p, "output", "every", "give times or every, not both")
+    if o.times is not None:
+        late = [x for x in o.times if x > sc.scene.t_end]
+        if late:
+            raise InputError(p, "output", "times", f"{late} lie after t_end = {sc.scene.t_end}")
+    if b.gate and b.settle_time <= 0.0:
+        raise InputError(p, "boundaries", "settle_time", "must be > 0 with gate = .true.")
+    if dims == 1 and (b.periodic_sides or sc.scene.handover):
+        key = "periodic_sides" if b.periodic_sides else "handover"
+        grp = "boundaries" if b.periodic_sides else "scene"
+        raise InputError(p, grp, key, "needs dims = 2")
+    return sc
+
+
+def _phi_eff(phi_bed, r_u):
+    return math.degrees(math.atan((1.0 - r_u) * math.tan(math.radians(phi_bed))))
+
+
+def phi_eff(phi_bed: float, r_u: float) -> float:
+    """Mobilised basal friction angle (deg): tan(phi_eff) = (1 - r_u) tan(phi_bed)."""
+    return _phi_eff(phi_bed, r_u)
+
+
+def write_namelist(scene: Scene, path) -> None:
+    """Write the fully resolved scene (every key with the value used)."""
+    nml = f90nml.Namelist()
+    for g, values in scene.given().items():
+        nml[g] = f90nml.Namelist(values)
+    text = str(nml) + "\n"
+    from .output import atomic_write_text
+    atomic_write_text(Path(path), text)
+
+
+def schema_markdown() -> str:
+    """docs/input.md: every group and key with units, default and meaning."""
+    lines = ["# dasph scene files: every key", "",
+             "Generated from `pydriver/dasph/config.py` (`python -m dasph.config > docs/input.md`); "
+             "a test checks that it is current. Lengths in m, times in s, angles in degrees.", "",
+             "Keys may be omitted where a default is shown; `(none)` means absent unless given, and "
+             "required only where the check says so. An unknown group or key is an error.", ""]
+    for g, keys in SCHEMA.items():
+        lines += [f"## &{g}", "", "| key | type | units | default | meaning |", "|---|---|---|---|---|"]
+        for k in keys:
+            d = "(none)" if k.default is NONE else repr(k.default)
+            lines.append(f"| `{k.name}` | {k.kind} | {k.units} | {d} | {k.meaning} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(schema_markdown())

@@ -1,0 +1,184 @@
+"""Thin layer over the compiled Fortran core (``dasph._core``).
+
+The core's argument lists (explicit sizes, kernel codes, output buffers) stop
+here: the rest of the driver calls these functions with NumPy arrays.  Every
+array handed to the core is float64 (or int32) and contiguous, so f2py passes
+it without a copy; :func:`require` enforces that instead of letting f2py copy
+silently.  Buffers are owned by :class:`Neighbours` and the solver and reused
+across steps.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+
+KERNEL_CODES = {"poly6": 1, "gaussian": 2}
+
+
+def require(*arrays: np.ndarray) -> None:
+    """Fail loudly if an array would make f2py copy at the boundary."""
+    for a in arrays:
+        if not (a.flags.f_contiguous and a.dtype in (np.float64, np.int32)):
+            raise TypeError(
+                f"array of dtype {a.dtype} (contiguous={a.flags.f_contiguous}) would be "
+                "copied at the Fortran boundary; pass contiguous float64/int32 arrays")
+
+
+def set_threads(nthreads: int) -> None:
+    """Number of OpenMP threads used by the core; 0 means all available cores."""
+    if nthreads <= 0:
+        import os
+        nthreads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    _core.set_threads(int(nthreads))
+
+
+def max_threads() -> int:
+    return int(_core.max_threads())
+
+
+class Kernel:
+    """Kernel family, dimension and smoothing length, as the core expects them."""
+
+    def __init__(self, name: str, dims: int, hs: float):
+        self.name = name
+        self.family = KERNEL_CODES[name]
+        self.dims = int(dims)
+        self.hs = float(hs)
+
+    @property
+    def support(self) -> float:
+        """Radius beyond which the kernel is zero (Gaussian: 3 a, a = l/2)."""
+        return 1.5 * self.hs if self.name == "gaussian" else self.hs
+
+    def args(self) -> dict:
+        return {"family": self.family, "dims": self.dims, "hs": self.hs}
+
+
+def cell_side(support: float) -> float:
+    # Must match binning::cell_side.
+    return support * (1.0 + 1.0e-12)
+
+
+class Neighbours:
+    """Cell lists and compressed neighbour lists for one particle set."""
+
+    max_cells_per_particle = 16  # beyond this the cells are enlarged (sparse, far-flung sets)
+
+    def __init__(self):
+        self.cell_of = np.zeros(0, np.int32)
+        self.cell_members = np.zeros(0, np.int32)
+        self.cell_start_buf = np.zeros(0, np.int32)
+        self.nstart = np.zeros(1, np.int32)
+        self.nbr = np.zeros(1024, np.int32)
+        self.n = 0
+        self.nt = 0
+        self.ntot = 0
+
+    def _grid(self, x, y, support):
+        cs = cell_side(support)
+        xmin, xmax = float(x.min()), float(x.max())
+        ymin, ymax = float(y.min()), float(y.max())
+        ncx = int((xmax - xmin) / cs) + 1
+        ncy = int((ymax - ymin) / cs) + 1
+        limit = self.max_cells_per_particle * len(x) + 64
+        while ncx * ncy > limit:  # larger cells stay correct, only slower
+            cs *= 2.0
+            ncx = int((xmax - xmin) / cs) + 1
+            ncy = int((ymax - ymin) / cs) + 1
+        return xmin, ymin, cs, ncx, ncy
+
+    def bin(self, x: np.ndarray, y: np.ndarray, support: float) -> None:
+        """Sort all particles into cells of side >= support."""
+        n = len(x)
+        if len(self.cell_of) != n:
+            self.cell_of = np.zeros(n, np.int32)
+            self.cell_members = np.zeros(n, np.int32)
+        self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support)
+        ncell = self.ncx * self.ncy
+        if len(self.cell_start_buf) < ncell + 1:
+            self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
+        self.cell_start = self.cell_start_buf[: ncell + 1]
+        _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
+                          self.cell_of, self.cell_start, self.cell_members, n=n)
+        self.x, self.y, self.n, self.support = x, y, n, support
+
+    def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
+        """Neighbour lists (r < support) of the first nt particles among all of x, y."""
+        require(x, y)
+        self.bin(x, y, support)
+        if len(self.nstart) != nt + 1:
+            self.nstart = np.zeros(nt + 1, np.int32)
+        while True:
+            ntot = _core.neighbour_list(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
+                                        self.cell_start, self.cell_members, support,
+                                        self.nstart, self.nbr, nt=nt, n=self.n, cap=len(self.nbr))
+            if ntot < 0:
+                raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
+            if ntot <= len(self.nbr):
+                break
+            self.nbr = np.zeros(int(ntot * 1.25) + 1024, np.int32)
+        self.nt, self.ntot = nt, int(ntot)
+
+    def pairs(self):
+        """(i, j) zero-based index arrays of all listed pairs (for tests and diagnostics)."""
+        counts = np.diff(self.nstart)
+        i = np.repeat(np.arange(self.nt), counts)
+        j = self.nbr[: self.ntot] - 1
+        return i, j
+
+
+def _lists(nb: Neighbours, nt: int | None = None) -> dict:
+    """Neighbour-list arguments for the first nt listed particles (default: all)."""
+    nt = nb.nt if nt is None else nt
+    if nt > nb.nt:
+        raise ValueError(f"neighbour lists cover {nb.nt} particles, {nt} requested")
+    return {"nstart": nb.nstart[: nt + 1], "nbr": nb.nbr, "nt": nt, "ncap": len(nb.nbr)}
+
+
+def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
+    """h[:nt] = sum_j V_j W(r_ij) for the first nt listed particles."""
+    nt = nb.nt if nt is None else nt
+    args = _lists(nb, nt)
+    _core.depth_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], n=nb.n, **args, **kern.args())
+
+
+def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:
+    args = _lists(nb, nt)
+    _core.depth_gradient_sum(x=nb.x, y=nb.y, vol=vol, dhdx=dhdx[:nt], dhdy=dhdy[:nt], n=nb.n,
+                             **args, **kern.args())
+
+
+def velocity_gradient_sum(nb: Neighbours, u, v, vol, h, kern: Kernel, grad, nt) -> None:
+    """grad = (dudx, dudy, dvdx, dvdy) buffers for the first nt particles."""
+    args = _lists(nb, nt)
+    dudx, dudy, dvdx, dvdy = grad
+    _core.velocity_gradient_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], n=nb.n,
+                                dudx=dudx[:nt], dudy=dudy[:nt], dvdx=dvdx[:nt], dvdy=dvdy[:nt],
+                                **args, **kern.args())
+
+
+def viscous_sum(nb: Neighbours, u, v, vol, h, nu, kern: Kernel, ax, ay, nt) -> None:
+    args = _lists(nb, nt)
+    _core.viscous_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], nu=nu, n=nb.n,
+                      ax=ax[:nt], ay=ay[:nt], **args, **kern.args())
+
+
+def fluid_mean_depth(nb: Neighbours, i0: int, i1: int, nfluid: int, h, kern: Kernel, hbar) -> None:
+    """hbar[i0:i1] (zero-based, half-open) = kernel-weighted mean depth of fluid neighbours."""
+    args = _lists(nb)
+    _core.fluid_mean_depth(i0=i0 + 1, i1=i1, nfluid=nfluid, x=nb.x, y=nb.y, h=h[: nb.nt],
+                           hbar=hbar[i0:i1], n=nb.n, **args, **kern.args())
+
+
+def depth_at_points(px, py, x, y, vol, kern: Kernel) -> np.ndarray:
+    """Kernel-sum depth sum_j V_j W(|p - x_j|) at arbitrary points (m)."""
+    px = np.ascontiguousarray(px, dtype=np.float64)
+    py = np.ascontiguousarray(py, dtype=np.float64)
+    nb = Neighbours()
+    nb.bin(x, y, kern.support)
+    hp = np.zeros(len(px))
+    _core.depth_at_points(px, py, x, y, vol, kern.family, kern.dims, kern.hs, nb.xmin, nb.ymin,
+                          nb.cs, nb.ncx, nb.ncy, nb.cell_start, nb.cell_members, hp,
+                          np=len(px), n=len(x))
+    return hp

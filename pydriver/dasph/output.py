@@ -1,0 +1,70 @@
+"""Output folder: resolved input, snapshots, summary.  Every file is written to a
+temporary name in the same folder and renamed into place, so a crash never
+leaves a truncated file behind."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    _atomic_write_bytes(Path(path), text.encode())
+
+
+def write_json(path: Path, obj) -> None:
+    atomic_write_text(Path(path), json.dumps(obj, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o))
+
+
+def write_npz(path: Path, **arrays) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    _atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def snapshot_arrays(sim) -> dict:
+    """Arrays of one snapshot (docs/output.md): every particle, fluid and ghost."""
+    p = sim.p
+    arrays = {"t": np.float64(sim.t), "s": p.x.copy(), "h": p.h.copy(), "u": p.u.copy(),
+              "V": p.vol.copy(), "kx": p.kx.copy(), "kind": p.kind,
+              "hs": np.float64(sim.kernel.hs)}
+    if sim.dims == 2:
+        arrays.update(y=p.y.copy(), v=p.v.copy(), ky=p.ky.copy())
+    return arrays
+
+
+def check_writable(out: Path) -> None:
+    """Raise OSError early if the output folder cannot be created or written."""
+    out.mkdir(parents=True, exist_ok=True)
+    probe = out / ".dasph-write-test"
+    probe.write_text("ok")
+    probe.unlink()

@@ -1,0 +1,164 @@
+"""Particle sets built from a scene: the release lattice and ghost walls.
+
+Storage order is fixed: fluid particles first, then ghosts (back wall, then
+gate).  The Fortran sums rely on it: only the first n_fluid particles move and
+are integrated; ghosts are neighbours (and carry their own neighbour lists for
+the wall depth of eq. 36).
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import InputError, Scene
+
+FLUID, GHOST = 0, 1
+WALL_BACK, WALL_GATE = 1, 2
+
+
+def _zeros(n):
+    return np.zeros(n, dtype=np.float64)
+
+
+@dataclass
+class Particles:
+    """State of every particle: positions on the bed (s, y), velocities, volumes,
+    depths and earth-pressure coefficients; `wall` says which ghost wall a ghost
+    belongs to (0 for fluid)."""
+    x: np.ndarray
+    y: np.ndarray
+    vol: np.ndarray
+    n_fluid: int
+    wall: np.ndarray
+    u: np.ndarray = None
+    v: np.ndarray = None
+    h: np.ndarray = None
+    kx: np.ndarray = None
+    ky: np.ndarray = None
+    ex: np.ndarray = None
+    ey: np.ndarray = None
+    spacing: float = 0.0          # lattice spacing of the release (m)
+    v_initial: float = 0.0        # V of one lattice particle at the release depth (ghost eq. 37)
+    h_initial: float = 0.0        # release depth (ghost eq. 37)
+
+    def __post_init__(self):
+        n = len(self.x)
+        for name in ("u", "v", "h", "ey"):
+            if getattr(self, name) is None:
+                setattr(self, name, _zeros(n))
+        # k = 1 at rest; the direction of motion starts along +s
+        for name in ("kx", "ky", "ex"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.ones(n))
+
+    @property
+    def n(self):
+        return len(self.x)
+
+    @property
+    def n_ghost(self):
+        return self.n - self.n_fluid
+
+    @property
+    def kind(self):
+        k = np.full(self.n, FLUID, np.int8)
+        k[self.n_fluid:] = GHOST
+        return k
+
+    def select(self, keep: np.ndarray) -> "Particles":
+        """A new particle set with only the particles where keep is true (order kept)."""
+        keep = np.asarray(keep, bool)
+        arrays = {name: np.ascontiguousarray(getattr(self, name)[keep])
+                  for name in ("x", "y", "vol", "wall", "u", "v", "h", "kx", "ky", "ex", "ey")}
+        return Particles(n_fluid=int(keep[: self.n_fluid].sum()), spacing=self.spacing,
+                         v_initial=self.v_initial, h_initial=self.h_initial, **arrays)
+
+    def fluid_volume(self) -> float:
+        return float(self.vol[: self.n_fluid].sum())
+
+
+def _box_lattice(sc: Scene):
+    r, dims = sc.release, sc.scene.dims
+    length = r.s_max - r.s_min
+    ns = max(1, int(round(length / r.spacing)))
+    ds = length / ns  # the lattice fills the box exactly, so the volume is exact
+    s = r.s_min + (np.arange(ns) + 0.5) * ds
+    if dims == 1:
+        return s, np.zeros_like(s), np.full(ns, r.depth * ds), ds, ds
+    width = r.y_max - r.y_min
+    ny = max(1, int(round(width / r.spacing)))
+    dy = width / ny
+    yy = r.y_min + (np.arange(ny) + 0.5) * dy
+    S, Y = np.meshgrid(s, yy, indexing="ij")
+    return S.ravel(), Y.ravel(), np.full(S.size, r.depth * ds * dy), ds, dy
+
+
+def _file_lattice(sc: Scene):
+    r, dims = sc.release, sc.scene.dims
+    path = Path(sc.path).parent / r.file
+    cols = ["s", "h"] if dims == 1 else ["s", "y", "h"]
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            if reader.fieldnames is None or [c.strip() for c in reader.fieldnames] != cols:
+                raise InputError(sc.path, "release", "file",
+                                 f"'{path}' must have the header {','.join(cols)}, got {reader.fieldnames}")
+            rows = [[float(row[c]) for c in reader.fieldnames] for row in reader]
+    except ValueError as exc:
+        raise InputError(sc.path, "release", "file", f"'{path}': {exc}") from None
+    data = np.array(rows, float).reshape(-1, len(cols))
+    data = data[data[:, -1] > 0]
+    if len(data) == 0:
+        raise InputError(sc.path, "release", "file", f"'{path}' has no row with h > 0")
+    if np.any(~np.isfinite(data)):
+        raise InputError(sc.path, "release", "file", f"'{path}' contains non-finite values")
+    sp = r.spacing
+    area = sp if dims == 1 else sp * sp
+    y = np.zeros(len(data)) if dims == 1 else data[:, 1]
+    return data[:, 0], y, data[:, -1] * area, sp, sp
+
+
+def ghost_wall(s_face: float, direction: int, thickness: float, ds: float, y_lattice: np.ndarray):
+    """A square ghost lattice of the given thickness behind the face s_face
+    (direction -1: upstream of it, +1: downstream)."""
+    nlayers = max(1, int(math.ceil(thickness / ds - 1e-9)))
+    s = s_face + direction * (np.arange(nlayers) + 0.5) * ds
+    S, Y = np.meshgrid(s, y_lattice, indexing="ij")
+    return S.ravel(), Y.ravel()
+
+
+def build_particles(sc: Scene) -> Particles:
+    """Release particles plus the ghost walls the scene asks for."""
+    r, b, dims = sc.release, sc.boundaries, sc.scene.dims
+    if r.kind == "box":
+        x, y, vol, ds, dy = _box_lattice(sc)
+        depth = r.depth
+    else:
+        x, y, vol, ds, dy = _file_lattice(sc)
+        depth = float(np.max(vol) / (ds if dims == 1 else ds * dy))
+    v_init = depth * ds * (1.0 if dims == 1 else dy)
+    walls_x, walls_y, walls_id = [x], [y], [np.zeros(len(x), np.int8)]
+    if b.back_wall or b.gate:
+        l0 = sc.numerics.B * (ds if dims == 1 else math.sqrt(ds * dy))
+        thickness = b.wall_thickness * l0
+        s_lo = float(x.min()) - 0.5 * ds
+        s_hi = float(x.max()) + 0.5 * ds
+        y_lat = np.zeros(1) if dims == 1 else np.unique(y)
+        if b.back_wall:
+            gx, gy = ghost_wall(s_lo, -1, thickness, ds, y_lat)
+            walls_x.append(gx); walls_y.append(gy); walls_id.append(np.full(len(gx), WALL_BACK, np.int8))
+        if b.gate:
+            gx, gy = ghost_wall(s_hi, +1, thickness, ds, y_lat)
+            walls_x.append(gx); walls_y.append(gy); walls_id.append(np.full(len(gx), WALL_GATE, np.int8))
+    X = np.ascontiguousarray(np.concatenate(walls_x))
+    Y = np.ascontiguousarray(np.concatenate(walls_y))
+    wall = np.concatenate(walls_id)
+    V = np.concatenate([vol, np.full(len(X) - len(x), v_init)])
+    p = Particles(x=X, y=Y, vol=np.ascontiguousarray(V), n_fluid=len(x), wall=wall,
+                  spacing=ds, v_initial=v_init, h_initial=depth)
+    p.u[: len(x)] = r.u0
+    return p

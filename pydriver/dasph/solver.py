@@ -1,0 +1,224 @@
+"""The time loop: composes the Fortran core and the scene's terms.
+
+One step, from the state at time t (PHYSICS.md ss. 3-7):
+  1. cell lists and neighbour lists at the current positions (support l);
+  2. depths h = sum V W (fluid), then the terms' `after_depth` hooks (ghost walls);
+  3. bed slope at each particle (skipped on a single plane), sigma_z/(rho h) = g cos
+     theta plus the terms' `normal_stress` hooks (curvature);
+  4. dt = min(cfl l / max(|U| + sqrt(k g_n h)), term limits, growth * dt_prev, dt_max);
+  5. `prepare` hooks (depth gradient, strain rates), then with the chosen dt:
+     gravity along the bed, `drive` hooks, U* = U + dt a, `resist` hooks, and
+     x += dt (U + U')/2.  A step that produces a non-finite value is undone and
+     retried with half the step; below dt_min the run stops (StepFailure) with
+     the offending particles saved;
+  6. l = B mean(V/h) (1-D) or B sqrt(mean(V/h)) (2-D) for the next step.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import engine
+from .config import Scene
+from .scene import Particles, WALL_GATE, build_particles
+from .terms import Term, active_names, assemble_terms
+from .topography import BedProfile
+
+
+class StepFailure(RuntimeError):
+    """The step could not be made finite above dt_min."""
+
+    def __init__(self, message, t, bad):
+        super().__init__(message)
+        self.t, self.bad = t, bad
+
+
+class Simulation:
+    """A scene's particles, terms and time loop (quasi-2-D: dims = 1)."""
+
+    def __init__(self, sc: Scene, particles: Particles | None = None):
+        self.sc = sc
+        self.dims = sc.scene.dims
+        self.g = sc.scene.g
+        self.bed = BedProfile(sc.topography, sc.path)
+        self.p = particles if particles is not None else build_particles(sc)
+        self.terms: list[Term] = assemble_terms(sc, self.bed)
+        self.active = active_names(sc, self.bed, self.terms)
+        nm = sc.numerics
+        self.B, self.cfl = nm.B, nm.cfl
+        self.dt_min, self.dt_max, self.dt_growth = nm.dt_min, nm.dt_max, nm.dt_growth
+        self.kernel = engine.Kernel(nm.kernel, self.dims, nm.B * self.p.spacing)
+        self.nb = engine.Neighbours()
+        self.t = -sc.boundaries.settle_time if sc.boundaries.gate else 0.0
+        self.steps = 0
+        self.rejected = 0
+        self.dt_prev = None
+        self.gate_open = not sc.boundaries.gate
+        self._hooks = {}
+        self._allocate()
+        self.initialise_depth()
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _allocate(self):
+        """Work buffers sized by the particle set (reallocated when it changes)."""
+        nf = self.p.n_fluid
+        self.ax, self.ay, self.gn = np.zeros(nf), np.zeros(nf), np.zeros(nf)
+        self.sin_t, self.cos_t = np.zeros(nf), np.zeros(nf)
+        self.backup = {k: np.zeros(nf) for k in ("x", "y", "u", "v", "kx", "ky")}
+        self.u_old, self.v_old = np.zeros(nf), np.zeros(nf)
+        for t in self.terms:
+            t.setup(self)
+        self._hooks = {h: [t for t in self.terms if h in t.hooks]
+                       for h in ("after_depth", "normal_stress", "prepare", "drive", "resist")}
+        self._slope_done = False
+
+    def replace_particles(self, p: Particles):
+        """Swap in a new particle set (gate removal, hand-over) and resize buffers."""
+        self.p = p
+        self._allocate()
+
+    def initialise_depth(self, tol=1e-12, max_iter=200):
+        """Fixed point of depth and smoothing length at start-up."""
+        for _ in range(max_iter):
+            hs_old = self.kernel.hs
+            self.neighbours_and_depth()
+            self.kernel.hs = self.smoothing_length()
+            if abs(self.kernel.hs - hs_old) <= tol * hs_old:
+                break
+        self.neighbours_and_depth()
+        self.l0 = self.kernel.hs
+
+    # -- step pieces ---------------------------------------------------------------------------
+    def neighbours_and_depth(self):
+        p = self.p
+        self.nb.build(p.x, p.y, p.n, self.kernel.support)
+        engine.depth_sum(self.nb, p.vol, self.kernel, p.h, nt=p.n_fluid)
+        for t in self._hooks["after_depth"]:
+            t.after_depth(self)
+
+    def smoothing_length(self) -> float:
+        p = self.p
+        a = engine._core.mean_plan_spacing(p.vol[: p.n_fluid], p.h[: p.n_fluid], n=p.n_fluid)
+        return self.B * (a if self.dims == 1 else math.sqrt(a))
+
+    def bed_state(self):
+        p, b = self.p, self.bed
+        nf = p.n_fluid
+        if not (b.is_plane and self._slope_done):
+            engine._core.bed_slope(p.x[:nf], b.tab_s0, b.tab_ds, b.theta_tab,
+                                   self.sin_t, self.cos_t, n=nf)
+            self._slope_done = True
+        engine._core.bed_normal_gravity(self.g, self.cos_t, self.gn, n=nf)
+        for t in self._hooks["normal_stress"]:
+            t.normal_stress(self)
+
+    def stable_dt(self) -> float:
+        p = self.p
+        nf = p.n_fluid
+        c = engine._core.max_signal_speed(p.u[:nf], p.v[:nf], p.kx[:nf], p.ky[:nf], self.gn,
+                                          p.h[:nf], n=nf)
+        dt = self.dt_max if c <= 0 else min(self.cfl * self.kernel.hs / c, self.dt_max)
+        for t in self.terms:
+            if hasattr(t, "dt_limit"):
+                dt = min(dt, t.dt_limit(self))
+        if self.dt_prev is not None:
+            dt = min(dt, self.dt_growth * self.dt_prev)
+        return dt
+
+    def _save(self):
+        p, nf = self.p, self.p.n_fluid
+        for k, buf in self.backup.items():
+            buf[:] = getattr(p, k)[:nf]
+
+    def _restore(self):
+        p, nf = self.p, self.p.n_fluid
+        for k, buf in self.backup.items():
+            getattr(p, k)[:nf] = buf
+
+    def _finite(self) -> bool:
+        p, nf = self.p, self.p.n_fluid
+        return all(engine._core.count_nonfinite(getattr(p, k)[:nf], n=nf) == 0
+                   for k in ("x", "y", "u", "v"))
+
+    def _advance(self, dt):
+        p, nf = self.p, self.p.n_fluid
+        engine._core.set_gravity(self.g, self.sin_t, self.ax, self.ay, n=nf)
+        for t in self._hooks["drive"]:
+            t.drive(self, dt)
+        self.u_old[:] = p.u[:nf]
+        self.v_old[:] = p.v[:nf]
+        engine._core.predict_velocity(dt, self.ax, self.ay, p.u[:nf], p.v[:nf], n=nf)
+        for t in self._hooks["resist"]:
+            t.resist(self, dt)
+        engine._core.advance_positions(dt, self.u_old, self.v_old, p.u[:nf], p.v[:nf],
+                                       p.x[:nf], p.y[:nf], n=nf)
+
+    def step(self, dt_cap: float = math.inf) -> float:
+        """One time step, at most dt_cap long; returns the step taken."""
+        self.neighbours_and_depth()
+        self.bed_state()
+        dt_stable = self.stable_dt()
+        dt = min(dt_stable, dt_cap)
+        for t in self._hooks["prepare"]:
+            t.prepare(self)
+        self._save()
+        while True:
+            self._advance(dt)
+            if self._finite():
+                break
+            self._restore()
+            self.rejected += 1
+            dt *= 0.5
+            dt_stable = dt
+            if dt < self.dt_min:
+                bad = self._nonfinite_particles(dt * 2)
+                raise StepFailure(f"time step fell below dt_min = {self.dt_min:g} s at t = {self.t:.6g} s "
+                                  f"({len(bad['index'])} particles went non-finite)", self.t, bad)
+        # growth is limited relative to the stable step, not to a step shortened for output
+        self.dt_prev = dt_stable if dt == dt_cap and dt_cap < dt_stable else dt
+        self.t += dt
+        self.steps += 1
+        self.kernel.hs = self.smoothing_length()
+        return dt
+
+    def _nonfinite_particles(self, dt):
+        """State of the particles a failed step made non-finite (before the step)."""
+        p, nf = self.p, self.p.n_fluid
+        self._advance(dt)
+        bad = ~(np.isfinite(p.x[:nf]) & np.isfinite(p.u[:nf]) & np.isfinite(p.v[:nf]) & np.isfinite(p.y[:nf]))
+        self._restore()
+        idx = np.flatnonzero(bad)
+        return {"index": idx, "s": p.x[idx].copy(), "y": p.y[idx].copy(), "u": p.u[idx].copy(),
+                "v": p.v[idx].copy(), "h": p.h[idx].copy(), "V": p.vol[idx].copy(), "dt": dt}
+
+    # -- events ------------------------------------------------------------------------------------
+    def open_gate(self):
+        """Remove the gate's ghosts (dam break)."""
+        p = self.p
+        self.replace_particles(p.select(p.wall != WALL_GATE))
+        self.gate_open = True
+        self.dt_prev = None
+
+    # -- diagnostics -------------------------------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        p, nf = self.p, self.p.n_fluid
+        rho = self.sc.material.rho
+        return float(0.5 * rho * np.sum(p.vol[:nf] * (p.u[:nf] ** 2 + p.v[:nf] ** 2)))
+
+    def depth_at(self, s, y=None) -> np.ndarray:
+        """Kernel-sum depth of the fluid at points (s, y) (m)."""
+        p, nf = self.p, self.p.n_fluid
+        s = np.asarray(s, float)
+        y = np.zeros_like(s) if y is None else np.asarray(y, float)
+        x = np.ascontiguousarray(p.x[:nf])
+        yy = np.ascontiguousarray(p.y[:nf])
+        return engine.depth_at_points(s.ravel(), y.ravel(), x, yy,
+                                      np.ascontiguousarray(p.vol[:nf]), self.kernel).reshape(s.shape)
+
+    def run_until(self, t_stop: float, on_step=None) -> None:
+        while self.t < t_stop - 1e-12:
+            self.step(t_stop - self.t)
+            if on_step is not None:
+                on_step(self)

@@ -1,0 +1,217 @@
+"""Physical terms: the scene decides which exist, and only those are computed.
+
+Each term is an object with a name and up to four hooks the solver calls in
+order every step (a term implements only the hooks it needs):
+
+  ``after_depth(sim)``     once the depths are summed (ghost wall depths);
+  ``normal_stress(sim)``   adds to sigma_z / (rho h) (curvature);
+  ``prepare(sim)``         dt-independent sums (depth gradient, strain rates);
+  ``drive(sim, dt)``       adds accelerations to (ax, ay) (pressure, viscosity);
+  ``resist(sim, dt)``      acts on the tentative velocity (basal friction).
+
+Gravity along the bed and the bed-normal gravity are always present (every
+scene has g); everything else is assembled by :func:`assemble_terms` from the
+scene, so a frictionless water scene has no earth-pressure or friction term and
+allocates nothing for them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import engine
+from .config import Scene, phi_eff
+
+
+class Term:
+    name = "term"
+    hooks = ()
+
+    def setup(self, sim):
+        """Allocate what the term needs (called again when the particle set changes)."""
+
+
+class PressureGradient(Term):
+    """Fluid pressure gradient, k = 1: a -= (sigma_z / rho h) grad h."""
+    name = "pressure_gradient"
+    hooks = ("prepare", "drive")
+
+    def setup(self, sim):
+        nf = sim.p.n_fluid
+        self.dhdx, self.dhdy = np.zeros(nf), np.zeros(nf)
+
+    def prepare(self, sim):
+        engine.depth_gradient_sum(sim.nb, sim.p.vol, sim.kernel, self.dhdx, self.dhdy, sim.p.n_fluid)
+
+    def drive(self, sim, dt):
+        engine._core.add_hydrostatic_pressure(sim.gn, self.dhdx, self.dhdy, sim.ax, sim.ay,
+                                              n=sim.p.n_fluid)
+
+
+class EarthPressure(PressureGradient):
+    """Strain-driven k_x, k_y between active and passive bounds (PHYSICS.md s. 6),
+    pressure in the principal directions of motion."""
+    name = "earth_pressure"
+
+    def __init__(self, sc: Scene, bed):
+        m = sc.material
+        self.stiffness = m.stiffness
+        self.cos2_int = math.cos(math.radians(m.phi_int)) ** 2
+        phis = np.broadcast_to(np.asarray(m.phi_bed, float), (len(bed.lengths),))
+        # mobilised basal friction, capped at phi_int (the bounds need phi_b <= phi_int)
+        eff = np.array([min(phi_eff(p, m.r_u), m.phi_int) for p in phis])
+        self.tan_b_zone = np.ascontiguousarray(np.tan(np.radians(eff)))
+        self.edges = bed.zone_edges()
+
+    def setup(self, sim):
+        super().setup(sim)
+        nf = sim.p.n_fluid
+        self.grad = tuple(np.zeros(nf) for _ in range(4))
+        self.tan_b = np.zeros(nf)
+
+    def prepare(self, sim):
+        super().prepare(sim)
+        p = sim.p
+        nf = p.n_fluid
+        engine.velocity_gradient_sum(sim.nb, p.u, p.v, p.vol, p.h, sim.kernel, self.grad, nf)
+        engine._core.motion_direction(p.u[:nf], p.v[:nf], p.ex[:nf], p.ey[:nf], n=nf)
+        engine._core.zone_value(p.x[:nf], len(self.tan_b_zone), self.edges, self.tan_b_zone,
+                                self.tan_b, n=nf)
+
+    def drive(self, sim, dt):
+        p = sim.p
+        nf = p.n_fluid
+        dudx, dudy, dvdx, dvdy = self.grad
+        engine._core.earth_pressure_update(dt, self.stiffness, self.cos2_int, self.tan_b,
+                                           p.ex[:nf], p.ey[:nf], dudx, dudy, dvdx, dvdy,
+                                           p.kx[:nf], p.ky[:nf], n=nf)
+        engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
+                                        self.dhdx, self.dhdy, sim.ax, sim.ay, n=nf)
+
+    def bounds(self, sim):
+        """(kx_act, kx_pass, ky_act, ky_pass) at every fluid particle now."""
+        p = sim.p
+        nf = p.n_fluid
+        out = tuple(np.zeros(nf) for _ in range(4))
+        engine._core.zone_value(p.x[:nf], len(self.tan_b_zone), self.edges, self.tan_b_zone,
+                                self.tan_b, n=nf)
+        engine._core.earth_pressure_bounds(self.cos2_int, self.tan_b, p.kx[:nf], *out, n=nf)
+        return out
+
+
+class Viscosity(Term):
+    """Newtonian viscous term (mu/rho) sum_j V_j (U_j - U_i) lap W / h_i."""
+    name = "viscosity"
+    hooks = ("drive",)
+
+    def __init__(self, sc: Scene):
+        self.nu = sc.material.mu / sc.material.rho
+
+    def drive(self, sim, dt):
+        p = sim.p
+        engine.viscous_sum(sim.nb, p.u, p.v, p.vol, p.h, self.nu, sim.kernel, sim.ax, sim.ay,
+                           p.n_fluid)
+
+    def dt_limit(self, sim):
+        return 0.125 * sim.kernel.hs ** 2 / self.nu
+
+
+class Curvature(Term):
+    """Centripetal part U_s^2 kappa of sigma_z on curved beds."""
+    name = "curvature"
+    hooks = ("normal_stress",)
+
+    def __init__(self, bed):
+        self.bed = bed
+
+    def setup(self, sim):
+        self.kappa = np.zeros(sim.p.n_fluid)
+
+    def normal_stress(self, sim):
+        p, b = sim.p, self.bed
+        nf = p.n_fluid
+        engine._core.bed_curvature(p.x[:nf], b.tab_s0, b.tab_ds, b.kappa_tab,
+                                   self.kappa, n=nf)
+        engine._core.add_centripetal(p.u[:nf], self.kappa, sim.gn, n=nf)
+
+
+class BasalFriction(Term):
+    """Voellmy basal resistance with static friction; the turbulent part is
+    included when xi > 0 (listed then as the extra term 'turbulence')."""
+    name = "basal_friction"
+    hooks = ("resist",)
+
+    def __init__(self, sc: Scene, bed):
+        m = sc.material
+        phis = np.broadcast_to(np.asarray(m.phi_bed, float), (len(bed.lengths),))
+        self.tan_zone = np.ascontiguousarray((1.0 - m.r_u) * np.tan(np.radians(phis)))
+        self.edges = bed.zone_edges()
+        self.inv_xi = 1.0 / m.xi if m.xi > 0 else 0.0
+        self.g = sc.scene.g
+
+    def setup(self, sim):
+        self.tan_phi = np.zeros(sim.p.n_fluid)
+
+    def resist(self, sim, dt):
+        p = sim.p
+        nf = p.n_fluid
+        engine._core.zone_value(p.x[:nf], len(self.tan_zone), self.edges, self.tan_zone,
+                                self.tan_phi, n=nf)
+        engine._core.voellmy_friction(dt, self.g, self.inv_xi, sim.gn, p.h[:nf], self.tan_phi,
+                                      p.u[:nf], p.v[:nf], n=nf)
+
+
+class GhostWalls(Term):
+    """Ghost back wall and gate: depth = kernel-weighted mean fluid depth (eq. 36),
+    volume V = V_initial h_ghost / h_initial (eq. 37), used in the next step's sums."""
+    name = "walls"
+    hooks = ("after_depth",)
+
+    def setup(self, sim):
+        self.hbar = np.zeros(sim.p.n)
+
+    def after_depth(self, sim):
+        p = sim.p
+        nf, n = p.n_fluid, p.n
+        if n == nf:
+            return
+        engine.fluid_mean_depth(sim.nb, nf, n, nf, p.h, sim.kernel, self.hbar)
+        p.h[nf:] = self.hbar[nf:]
+        np.multiply(p.h[nf:], p.v_initial / p.h_initial, out=p.vol[nf:])
+
+
+def assemble_terms(sc: Scene, bed) -> list[Term]:
+    """The terms this scene calls for, in the order the solver applies them."""
+    m, b = sc.material, sc.boundaries
+    terms: list[Term] = []
+    if b.back_wall or b.gate:
+        terms.append(GhostWalls())
+    if bed.has_curvature:
+        terms.append(Curvature(bed))
+    terms.append(EarthPressure(sc, bed) if m.earth_pressure else PressureGradient())
+    if m.rheology == "viscous":
+        terms.append(Viscosity(sc))
+    if m.rheology == "voellmy":
+        terms.append(BasalFriction(sc, bed))
+    return terms
+
+
+def active_names(sc: Scene, bed, terms) -> list[str]:
+    """Names of the active physical terms, for the log and the output metadata."""
+    names = ["gravity"]
+    if not bed.is_plane:
+        names.append("variable_slope")
+    for t in terms:
+        if isinstance(t, EarthPressure):
+            names += ["pressure_gradient", "earth_pressure"]
+        elif isinstance(t, GhostWalls):
+            if sc.boundaries.back_wall:
+                names.append("back_wall")
+            if sc.boundaries.gate:
+                names.append("gate")
+        else:
+            names.append(t.name)
+        if isinstance(t, BasalFriction) and t.inv_xi > 0:
+            names.append("turbulence")
+    return names

@@ -1,0 +1,63 @@
+"""Cell-list neighbour search returns exactly the brute-force pair set r < support."""
+import numpy as np
+import pytest
+
+from dasph.engine import Neighbours
+
+
+def brute_pairs(x, y, nt, support):
+    dx = x[:nt, None] - x[None, :]
+    dy = y[:nt, None] - y[None, :]
+    i, j = np.nonzero(dx * dx + dy * dy < support * support)
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def listed_pairs(x, y, nt, support):
+    nb = Neighbours()
+    nb.build(np.ascontiguousarray(x), np.ascontiguousarray(y), nt, support)
+    i, j = nb.pairs()
+    pairs = list(zip(i.tolist(), j.tolist()))
+    assert len(pairs) == len(set(pairs)), "a pair is listed twice"
+    return set(pairs)
+
+
+def particle_sets(rng):
+    n = 600
+    yield "random-2d", rng.uniform(0, 10, n), rng.uniform(-3, 3, n)
+    centres = rng.uniform(0, 10, (5, 2))
+    pts = np.concatenate([c + rng.normal(0, 0.15, (n // 5, 2)) for c in centres])
+    yield "clustered-2d", pts[:, 0], pts[:, 1]
+    g = np.arange(25) * 0.5  # lattice whose spacing is a multiple of the cell side
+    X, Y = np.meshgrid(g, g[:12])
+    yield "lattice-2d", X.ravel(), Y.ravel()
+    yield "random-1d", rng.uniform(-5, 5, n), np.zeros(n)
+    yield "lattice-1d", np.arange(400) * 0.25, np.zeros(400)
+    same = np.repeat(rng.uniform(0, 3, 40), 3)  # coincident particles
+    yield "coincident-1d", same, np.zeros_like(same)
+
+
+@pytest.mark.parametrize("support", [0.5, 1.0, 1.37])
+def test_neighbour_lists_equal_brute_force(rng, support):
+    for name, x, y in particle_sets(rng):
+        x = np.asarray(x, float)
+        y = np.asarray(y, float)
+        nt = len(x) - 7  # the last particles act as neighbours only (ghosts, periodic copies)
+        assert listed_pairs(x, y, nt, support) == brute_pairs(x, y, nt, support), name
+
+
+def test_particles_exactly_on_cell_edges():
+    """Spacing equal to the support: pairs at r = support are excluded, r < support kept."""
+    support = 0.5
+    x = np.arange(41) * 0.5
+    x = np.concatenate([x, x[:-1] + 0.5 - 1e-13, x[:-1] + 1e-13])
+    y = np.zeros_like(x)
+    assert listed_pairs(x, y, len(x), support) == brute_pairs(x, y, len(x), support)
+    X, Y = np.meshgrid(np.arange(11) * 0.5, np.arange(9) * 0.5)
+    x, y = X.ravel(), Y.ravel()
+    assert listed_pairs(x, y, len(x), support) == brute_pairs(x, y, len(x), support)
+
+
+def test_far_flung_particles_enlarge_cells_but_keep_pairs(rng):
+    x = np.concatenate([rng.uniform(0, 1, 300), [1e6, -1e6]])
+    y = np.concatenate([rng.uniform(0, 1, 300), [1e6, 0.0]])
+    assert listed_pairs(x, y, len(x), 0.1) == brute_pairs(x, y, len(x), 0.1)

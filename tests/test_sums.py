@@ -1,0 +1,105 @@
+"""Kernel sums equal a brute-force NumPy evaluation on the same particles (round-off)."""
+import math
+
+import numpy as np
+import pytest
+
+from dasph import engine
+
+
+def poly6(r, l, dims):
+    q = np.minimum(r / l, 1.0)
+    c = 35 / (32 * l) if dims == 1 else 4 / (math.pi * l**2)
+    return np.where(r < l, c * (1 - q**2) ** 3, 0.0)
+
+
+def spiky_dwdr(r, l, dims):
+    q = np.minimum(r / l, 1.0)
+    c = -6 / l**2 if dims == 1 else -30 / (math.pi * l**3)
+    return np.where(r < l, c * (1 - q) ** 2, 0.0)
+
+
+def visc_lap(r, l, dims):
+    c = 12 / l**3 if dims == 1 else 40 / (math.pi * l**4)
+    return np.where(r < l, c * (1 - r / l), 0.0)
+
+
+def particles(rng, dims, n=500):
+    x = rng.uniform(0, 8, n)
+    y = np.zeros(n) if dims == 1 else rng.uniform(0, 3, n)
+    vol = rng.uniform(0.5, 1.5, n) * (0.02 if dims == 1 else 0.005)
+    u, v = rng.normal(0, 1, n), (np.zeros(n) if dims == 1 else rng.normal(0, 1, n))
+    return x, y, vol, u, v
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_depth_gradient_strain_and_viscous_sums_match_brute_force(rng, dims):
+    x, y, vol, u, v = particles(rng, dims)
+    n, nt, l = len(x), len(x) - 20, 0.6
+    kern = engine.Kernel("poly6", dims, l)
+    nb = engine.Neighbours()
+    nb.build(x, y, nt, kern.support)
+
+    dx = x[:nt, None] - x[None, :]
+    dy = y[:nt, None] - y[None, :]
+    r = np.hypot(dx, dy)
+    h_ref = (vol[None, :] * poly6(r, l, dims)).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(r > 0, spiky_dwdr(r, l, dims) / r, 0.0)
+    gx_ref = (vol * f * dx).sum(1)
+    gy_ref = (vol * f * dy).sum(1)
+
+    h = np.zeros(n)
+    engine.depth_sum(nb, vol, kern, h, nt=nt)
+    np.testing.assert_allclose(h[:nt], h_ref, rtol=1e-12)
+    gx, gy = np.zeros(nt), np.zeros(nt)
+    engine.depth_gradient_sum(nb, vol, kern, gx, gy, nt)
+    scale = np.abs(gx_ref).max()
+    np.testing.assert_allclose(gx, gx_ref, rtol=1e-11, atol=1e-13 * scale)
+    np.testing.assert_allclose(gy, gy_ref, rtol=1e-11, atol=1e-13 * scale)
+
+    du = u[None, :] - u[:nt, None]
+    dv = v[None, :] - v[:nt, None]
+    hh = h[:nt]
+    ref = [(vol * du * f * dx).sum(1) / hh, (vol * du * f * dy).sum(1) / hh,
+           (vol * dv * f * dx).sum(1) / hh, (vol * dv * f * dy).sum(1) / hh]
+    grad = tuple(np.zeros(nt) for _ in range(4))
+    engine.velocity_gradient_sum(nb, u, v, vol, h, kern, grad, nt)
+    for got, want in zip(grad, ref):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+
+    nu = 0.3
+    lap = visc_lap(r, l, dims)
+    ax_ref = nu * (vol * du * lap).sum(1) / hh
+    ay_ref = nu * (vol * dv * lap).sum(1) / hh
+    ax, ay = np.full(nt, 1.5), np.zeros(nt)  # the viscous sum adds to what is there
+    engine.viscous_sum(nb, u, v, vol, h, nu, kern, ax, ay, nt)
+    np.testing.assert_allclose(ax - 1.5, ax_ref, rtol=1e-9, atol=1e-12 * np.abs(ax_ref).max())
+    np.testing.assert_allclose(ay, ay_ref, rtol=1e-10, atol=1e-12 * max(np.abs(ay_ref).max(), 1))
+
+
+def test_ghost_depth_is_the_weighted_mean_of_fluid_neighbours(rng):
+    x, y, vol, u, v = particles(rng, 1, 300)
+    nfluid = 250
+    l = 0.5
+    kern = engine.Kernel("poly6", 1, l)
+    nb = engine.Neighbours()
+    nb.build(x, y, len(x), l)
+    h = rng.uniform(0.2, 2.0, len(x))
+    hbar = np.zeros(len(x))
+    engine.fluid_mean_depth(nb, nfluid, len(x), nfluid, h, kern, hbar)
+    r = np.abs(x[nfluid:, None] - x[None, :nfluid])
+    w = poly6(r, l, 1)
+    ref = np.where(w.sum(1) > 0, (w * h[None, :nfluid]).sum(1) / np.maximum(w.sum(1), 1e-300), 0.0)
+    np.testing.assert_allclose(hbar[nfluid:], ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_depth_at_points_equals_particle_depth_sum(rng, dims):
+    x, y, vol, _, _ = particles(rng, dims, 300)
+    kern = engine.Kernel("poly6", dims, 0.7)
+    px = rng.uniform(-1, 9, 50)
+    py = np.zeros(50) if dims == 1 else rng.uniform(-1, 4, 50)
+    got = engine.depth_at_points(px, py, x, y, vol, kern)
+    r = np.hypot(px[:, None] - x[None, :], py[:, None] - y[None, :])
+    np.testing.assert_allclose(got, (vol * poly6(r, 0.7, dims)).sum(1), rtol=1e-12, atol=1e-15)
