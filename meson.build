@@ -37,6 +37,7 @@ physics_sources = files(
   'fortran/voellmy.f90',
   'fortran/earth_pressure.f90',
   'fortran/timestep.f90',
+  'fortran/periodic.f90',
 )
 
 fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']

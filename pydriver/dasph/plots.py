@@ -38,10 +38,13 @@ def depth_profiles(sc, out: Path, ref=None) -> Path:
             label += f" (E = {errors[round(t, 9)]:.4f})"
         ax.plot(snap["s"][fluid][order], snap["h"][fluid][order], ".", ms=2, color=c, label=label)
         if ref is not None:
-            s = np.linspace(snap["s"][fluid].min() - 5, snap["s"][fluid].max() + 5, 2000)
+            a, b = ref.wave_region(max(t, 1e-9))
+            s = np.linspace(a - 0.25 * (b - a) - 5, b + 5, 2000)
             ax.plot(s, ref.depth(s, t), "-", lw=1, color=c)
     if ref is not None:
         ax.plot([], [], "k-", lw=1, label=f"analytic ({sc.scene.analytic.capitalize()})")
+        a, b = ref.wave_region(float(snaps[-1]["t"]))
+        ax.set_xlim(a - 0.3 * (b - a), b + 0.1 * (b - a))
     ax.set_xlabel("s (m, along the bed)")
     ax.set_ylabel("flow depth h (m)")
     ax.set_title(sc.scene.title)

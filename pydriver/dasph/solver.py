@@ -62,8 +62,22 @@ class Simulation:
 
     # -- set-up -------------------------------------------------------------------------------
     def _allocate(self):
-        """Work buffers sized by the particle set (reallocated when it changes)."""
-        nf = self.p.n_fluid
+        """Work buffers sized by the particle set (reallocated when it changes).
+
+        Positions, volumes and velocities live in buffers with room for periodic
+        copies after the particles' own entries; the particle arrays are views of
+        their first n entries, so the sums see [fluid | ghosts | copies] without a copy.
+        """
+        p = self.p
+        nf, n = p.n_fluid, p.n
+        cap = n + self._copy_capacity()
+        self.ext = {}
+        for name in ("x", "y", "vol", "u", "v"):
+            buf = np.zeros(cap)
+            buf[:n] = getattr(p, name)
+            setattr(p, name, buf[:n])
+            self.ext[name] = buf
+        self.n_all = n
         self.ax, self.ay, self.gn = np.zeros(nf), np.zeros(nf), np.zeros(nf)
         self.sin_t, self.cos_t = np.zeros(nf), np.zeros(nf)
         self.backup = {k: np.zeros(nf) for k in ("x", "y", "u", "v", "kx", "ky")}
@@ -71,8 +85,29 @@ class Simulation:
         for t in self.terms:
             t.setup(self)
         self._hooks = {h: [t for t in self.terms if h in t.hooks]
-                       for h in ("after_depth", "normal_stress", "prepare", "drive", "resist")}
+                       for h in ("copies", "after_depth", "normal_stress", "prepare", "drive", "resist",
+                                 "after_move")}
         self._slope_done = False
+
+    def _copy_capacity(self) -> int:
+        return max((t.copy_capacity(self) for t in self.terms if hasattr(t, "copy_capacity")), default=0)
+
+    def grow_copies(self, needed: int):
+        """Enlarge the buffers so that `needed` periodic copies fit."""
+        p = self.p
+        n = p.n
+        if n + needed <= len(self.ext["x"]):
+            return
+        cap = n + int(1.5 * needed) + 16
+        for name in ("x", "y", "vol", "u", "v"):
+            buf = np.zeros(cap)
+            buf[:n] = getattr(p, name)
+            setattr(p, name, buf[:n])
+            self.ext[name] = buf
+
+    def all_particles(self, name: str) -> np.ndarray:
+        """Particles and their periodic copies (the neighbours of the sums)."""
+        return self.ext[name][: self.n_all]
 
     def replace_particles(self, p: Particles):
         """Swap in a new particle set (gate removal, hand-over) and resize buffers."""
@@ -93,8 +128,11 @@ class Simulation:
     # -- step pieces ---------------------------------------------------------------------------
     def neighbours_and_depth(self):
         p = self.p
-        self.nb.build(p.x, p.y, p.n, self.kernel.support)
-        engine.depth_sum(self.nb, p.vol, self.kernel, p.h, nt=p.n_fluid)
+        self.n_all = p.n
+        for t in self._hooks["copies"]:
+            self.n_all = p.n + t.make_copies(self)
+        self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
+        engine.depth_sum(self.nb, self.all_particles("vol"), self.kernel, p.h, nt=p.n_fluid)
         for t in self._hooks["after_depth"]:
             t.after_depth(self)
 
@@ -154,6 +192,8 @@ class Simulation:
             t.resist(self, dt)
         engine._core.advance_positions(dt, self.u_old, self.v_old, p.u[:nf], p.v[:nf],
                                        p.x[:nf], p.y[:nf], n=nf)
+        for t in self._hooks["after_move"]:
+            t.after_move(self)
 
     def step(self, dt_cap: float = math.inf) -> float:
         """One time step, at most dt_cap long; returns the step taken."""

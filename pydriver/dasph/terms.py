@@ -42,7 +42,8 @@ class PressureGradient(Term):
         self.dhdx, self.dhdy = np.zeros(nf), np.zeros(nf)
 
     def prepare(self, sim):
-        engine.depth_gradient_sum(sim.nb, sim.p.vol, sim.kernel, self.dhdx, self.dhdy, sim.p.n_fluid)
+        engine.depth_gradient_sum(sim.nb, sim.all_particles("vol"), sim.kernel, self.dhdx, self.dhdy,
+                                  sim.p.n_fluid)
 
     def drive(self, sim, dt):
         engine._core.add_hydrostatic_pressure(sim.gn, self.dhdx, self.dhdy, sim.ax, sim.ay,
@@ -74,7 +75,8 @@ class EarthPressure(PressureGradient):
         super().prepare(sim)
         p = sim.p
         nf = p.n_fluid
-        engine.velocity_gradient_sum(sim.nb, p.u, p.v, p.vol, p.h, sim.kernel, self.grad, nf)
+        engine.velocity_gradient_sum(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
+                                     sim.all_particles("vol"), p.h, sim.kernel, self.grad, nf)
         engine._core.motion_direction(p.u[:nf], p.v[:nf], p.ex[:nf], p.ey[:nf], n=nf)
         engine._core.zone_value(p.x[:nf], len(self.tan_b_zone), self.edges, self.tan_b_zone,
                                 self.tan_b, n=nf)
@@ -110,8 +112,8 @@ class Viscosity(Term):
 
     def drive(self, sim, dt):
         p = sim.p
-        engine.viscous_sum(sim.nb, p.u, p.v, p.vol, p.h, self.nu, sim.kernel, sim.ax, sim.ay,
-                           p.n_fluid)
+        engine.viscous_sum(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
+                           sim.all_particles("vol"), p.h, self.nu, sim.kernel, sim.ax, sim.ay, p.n_fluid)
 
     def dt_limit(self, sim):
         return 0.125 * sim.kernel.hs ** 2 / self.nu
@@ -181,12 +183,87 @@ class GhostWalls(Term):
         np.multiply(p.h[nf:], p.v_initial / p.h_initial, out=p.vol[nf:])
 
 
+class PeriodicSides(Term):
+    """Periodic channel sides for s < channel_end (PHYSICS.md s. 8): copies of the
+    particles within one support of a side, shifted by the width, join the sums;
+    fluid that crosses a side reappears at the other."""
+    name = "periodic_sides"
+    hooks = ("copies", "after_move")
+
+    def __init__(self, sc: Scene):
+        t = sc.topography
+        self.s_end = t.channel_end
+        self.y_lo, self.y_hi = -0.5 * t.channel_width, 0.5 * t.channel_width
+        self.src = np.zeros(1, np.int32)
+        self.wrapped = 0
+
+    def copy_capacity(self, sim):
+        # a band one support wide on each side, with room to spare
+        p = sim.p
+        return int(2 * p.n * min(1.0, 2 * sim.kernel.support / (self.y_hi - self.y_lo))) + 64
+
+    def make_copies(self, sim) -> int:
+        p = sim.p
+        margin = sim.kernel.support
+        while True:
+            ncopy = engine._core.periodic_sources(p.x, p.y, self.s_end, self.y_lo, self.y_hi, margin,
+                                                  self.src, n=p.n, cap=len(self.src))
+            if ncopy <= len(self.src):
+                break
+            self.src = np.zeros(int(1.5 * ncopy) + 16, np.int32)
+        sim.grow_copies(ncopy)
+        n = p.n
+        ext = sim.ext
+        m = n + ncopy
+        engine._core.fill_periodic_copies(n, ncopy, self.src[:ncopy], self.y_hi - self.y_lo,
+                                          ext["x"][:m], ext["y"][:m], ext["vol"][:m], ext["u"][:m],
+                                          ext["v"][:m])
+        return ncopy
+
+    def after_move(self, sim):
+        p = sim.p
+        nf = p.n_fluid
+        self.wrapped += engine._core.periodic_wrap(p.x[:nf], p.y[:nf], self.s_end, self.y_lo, self.y_hi, n=nf)
+
+
+class BasinEdge(Term):
+    """Upstream edge of the basin beside the channel mouth.
+
+    Outside the channel walls upstream of the mouth there is no bed (the facility's
+    runout pad starts at the mouth).  Material that spreads back there is held on
+    the mouth line s = channel_end: its position is clamped to the line and an
+    upstream velocity component is removed (an inelastic edge).  The number of
+    particles held is reported.
+    """
+    name = "basin_edge"
+    hooks = ("after_move",)
+
+    def __init__(self, sc: Scene):
+        t = sc.topography
+        self.s_end = t.channel_end
+        self.half = 0.5 * t.channel_width
+        self.held = 0
+
+    def after_move(self, sim):
+        p = sim.p
+        nf = p.n_fluid
+        x, y, u = p.x[:nf], p.y[:nf], p.u[:nf]
+        out = (x < self.s_end) & (np.abs(y) > self.half)
+        if out.any():
+            self.held = int(out.sum())
+            x[out] = self.s_end
+            np.maximum(u, 0.0, out=u, where=out)
+
+
 def assemble_terms(sc: Scene, bed) -> list[Term]:
     """The terms this scene calls for, in the order the solver applies them."""
     m, b = sc.material, sc.boundaries
     terms: list[Term] = []
     if b.back_wall or b.gate:
         terms.append(GhostWalls())
+    if sc.scene.dims == 2 and b.periodic_sides:
+        terms.append(PeriodicSides(sc))
+        terms.append(BasinEdge(sc))
     if bed.has_curvature:
         terms.append(Curvature(bed))
     terms.append(EarthPressure(sc, bed) if m.earth_pressure else PressureGradient())
