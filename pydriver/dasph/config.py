@@ -94,6 +94,9 @@ SCHEMA: dict[str, list[Key]] = {
         _k("channel_width", "float", 2.0, "m", "dims = 2: width of the channel (y from -w/2 to w/2)", positive=True),
         _k("basin_width", "float", 20.0, "m", "dims = 2: width of the unconfined runout region past the mouth",
            positive=True),
+        _k("basin_length", "float", NONE, "m",
+           "length of the runout region past the mouth, for plots and deposit grids (default: to the end of the bed)",
+           positive=True),
     ],
     "release": [
         _k("kind", "str", "box", "-", "'box' | 'file'", choices=("box", "file")),
@@ -113,12 +116,16 @@ SCHEMA: dict[str, list[Key]] = {
         _k("gate", "bool", False, "-", "ghost-particle gate at s_max of the release, removed after settling"),
         _k("settle_time", "float", 0.0, "s",
            "time the mass settles behind the closed gate before it opens (gate = .true.)", minimum=0.0),
+        _k("settle_speed", "float", 0.0, "m/s",
+           "the gate opens early once every fluid particle is slower than this (0: wait settle_time)", minimum=0.0),
         _k("wall_thickness", "float", 2.0, "l_0", "ghost wall thickness in initial smoothing lengths",
            minimum=1.0),
         _k("periodic_sides", "bool", False, "-", "dims = 2: periodic side boundaries for s < channel_end"),
     ],
     "numerics": [
         _k("B", "float", 10.0, "-", "smoothing-length coefficient (l = B particle spacings)", minimum=2.0),
+        _k("B_channel", "float", 10.0, "-", "B of the quasi-2-D channel phase of a hand-over run (handover = .true.)",
+           minimum=2.0),
         _k("cfl", "float", 0.1, "-", "CFL number: dt = cfl l / max(|U| + sqrt(k g_n h))",
            positive=True, maximum=0.5),
         _k("dt_max", "float", 0.05, "s", "largest time step", positive=True),
@@ -134,6 +141,17 @@ SCHEMA: dict[str, list[Key]] = {
         _k("every", "float", NONE, "s", "snapshot interval, instead of times", positive=True),
         _k("dir", "str", "out/scene", "-", "default output folder (the command line's --out wins)"),
         _k("plots", "bool", True, "-", "draw the scene's plots after the run"),
+        _k("sensor_s", "floats", NONE, "m", "depth sensors: along-bed positions"),
+        _k("sensor_y", "floats", NONE, "m", "depth sensors: cross-slope positions (dims = 2; default 0)"),
+        _k("sensor_every", "float", 0.01, "s", "interval of the sensor record", positive=True),
+    ],
+    "observations": [
+        _k("front_t", "floats", NONE, "s", "times of observed front positions (reported next to the model's)",
+           minimum=0.0),
+        _k("front", "floats", NONE, "m", "observed front position past the channel mouth at front_t"),
+        _k("spread_t", "floats", NONE, "s", "times of observed lateral spreads", minimum=0.0),
+        _k("spread", "floats", NONE, "m", "observed lateral spread beyond each channel side at spread_t"),
+        _k("source", "str", "", "-", "where the observations come from"),
     ],
 }
 
@@ -162,6 +180,7 @@ class Scene:
     boundaries: Any
     numerics: Any
     output: Any
+    observations: Any
     path: Path = Path("<memory>")
 
     def given(self) -> dict:
@@ -384,6 +403,30 @@ def validate(sc: Scene) -> Scene:
         key = "periodic_sides" if b.periodic_sides else "handover"
         grp = "boundaries" if b.periodic_sides else "scene"
         raise InputError(p, grp, key, "needs dims = 2")
+    if dims == 2 and b.periodic_sides and r.kind == "box":
+        half = 0.5 * t.channel_width
+        if r.y_min < -half - 1e-12 or r.y_max > half + 1e-12:
+            raise InputError(p, "release", "y_max" if r.y_max > half else "y_min",
+                             f"the release must lie inside the periodic channel (|y| <= {half} m)")
+        if r.s_max > t.channel_end:
+            raise InputError(p, "release", "s_max",
+                             f"the release must lie inside the channel (s_max <= channel_end = {t.channel_end})")
+        if t.channel_width < 2.0 * nm.B * r.spacing:
+            raise InputError(p, "topography", "channel_width",
+                             f"is narrower than two smoothing lengths (2 B spacing = {2 * nm.B * r.spacing:g} m); "
+                             "periodic copies need width >= 2 l")
+    if sc.scene.handover:
+        if not b.periodic_sides:
+            raise InputError(p, "scene", "handover", "needs periodic_sides = .true. (the channel of the 1-D phase)")
+        if t.channel_end >= 1e29:
+            raise InputError(p, "topography", "channel_end", "must be set for handover (the hand-over point)")
+    if o.sensor_y is not None and (o.sensor_s is None or len(o.sensor_y) != len(o.sensor_s)):
+        raise InputError(p, "output", "sensor_y", "needs one value per sensor_s")
+    ob = sc.observations
+    for tk, vk in (("front_t", "front"), ("spread_t", "spread")):
+        a, v = getattr(ob, tk), getattr(ob, vk)
+        if (a is None) != (v is None) or (a is not None and len(a) != len(v)):
+            raise InputError(p, "observations", vk, f"needs one value per {tk}")
     return sc
 
 

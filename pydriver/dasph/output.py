@@ -56,8 +56,8 @@ def snapshot_arrays(sim) -> dict:
     p = sim.p
     arrays = {"t": np.float64(sim.t), "s": p.x.copy(), "h": p.h.copy(), "u": p.u.copy(),
               "V": p.vol.copy(), "kx": p.kx.copy(), "kind": p.kind,
-              "hs": np.float64(sim.kernel.hs)}
-    if sim.dims == 2:
+              "hs": np.float64(sim.kernel.hs), "dims": np.int8(sim.dims)}
+    if sim.sc.scene.dims == 2:
         arrays.update(y=p.y.copy(), v=p.v.copy(), ky=p.ky.copy())
     return arrays
 

@@ -49,6 +49,82 @@ class RunResult:
         self.out, self.summary = out, summary
 
 
+class Sensors:
+    """Depth at fixed points, recorded every sensor_every seconds after release."""
+
+    def __init__(self, sc: Scene):
+        o = sc.output
+        self.s = np.asarray(o.sensor_s or [], float)
+        self.y = np.asarray(o.sensor_y if o.sensor_y is not None else np.zeros(len(self.s)), float)
+        self.every = o.sensor_every
+        self.next_t = 0.0
+        self.rows = []
+
+    def __bool__(self):
+        return len(self.s) > 0
+
+    def record(self, sim):
+        if not self or sim.t < self.next_t - 1e-12:
+            return
+        y = self.y if sim.dims == 2 else np.zeros_like(self.y)
+        self.rows.append([sim.t, *sim.depth_at(self.s, y)])
+        self.next_t += self.every * max(1, int((sim.t - self.next_t) / self.every) + 1)
+
+    def write(self, path: Path):
+        head = "t," + ",".join(f"h_s{s:g}_y{y:g}" for s, y in zip(self.s, self.y))
+        text = head + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row) for row in self.rows) + "\n"
+        from .output import atomic_write_text
+        atomic_write_text(path, text)
+
+
+def extent(sim) -> dict:
+    """Front position past the channel mouth and lateral spread beyond the channel
+    sides (particle positions; the flow outline adds one smoothing length)."""
+    sc = sim.sc
+    p, nf = sim.p, sim.p.n_fluid
+    mouth = sc.topography.channel_end
+    out = {"t": sim.t, "front_s": float(p.x[:nf].max()), "smoothing_length": sim.kernel.hs}
+    if mouth < 1e29:
+        out["front_past_mouth"] = out["front_s"] - mouth
+    if sim.dims == 2:
+        past = p.x[:nf] > mouth
+        half = 0.5 * sc.topography.channel_width
+        out["spread"] = float(np.abs(p.y[:nf][past]).max() - half) if past.any() else 0.0
+    return out
+
+
+def observation_table(sc: Scene, extents: list[dict]) -> list[dict]:
+    """The model's front and spread next to the observed ones, with the differences."""
+    ob = sc.observations
+    rows = []
+    by_t = {round(e["t"], 6): e for e in extents}
+    for kind, times, values, key in (("front past mouth", ob.front_t, ob.front, "front_past_mouth"),
+                                     ("lateral spread", ob.spread_t, ob.spread, "spread")):
+        for t, v in zip(times or [], values or []):
+            e = by_t.get(round(t, 6))
+            model = e.get(key) if e else None
+            rows.append({"t": t, "quantity": kind, "observed": v, "model": model,
+                         "difference": None if model is None else model - v})
+    return rows
+
+
+def _settle(sim, tick):
+    """Run behind the closed gate until settle_time or until every particle is slower
+    than settle_speed; then open the gate and restart the clock at t = 0."""
+    b = sim.sc.boundaries
+    speed = b.settle_speed
+
+    def settled(s):
+        nf = s.p.n_fluid
+        return speed > 0 and s.steps >= 10 and float(np.sqrt(s.p.u[:nf] ** 2 + s.p.v[:nf] ** 2).max()) < speed
+
+    sim.run_until(0.0, tick, stop_when=settled)
+    settle_duration = sim.t + b.settle_time
+    sim.t = 0.0
+    sim.open_gate()
+    return settle_duration
+
+
 def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: bool | None = None) -> RunResult:
     """Run a validated scene and write everything into the folder out."""
     out = Path(out)
@@ -66,17 +142,25 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
     ref = analytic_reference(sc)
     times = snapshot_times(sc)
     bar = Progress(sim.t, sc.scene.t_end, enabled=progress)
-    tick = lambda s: bar.update(s.t, s.steps, s.p.n_fluid)
+    sensors = Sensors(sc)
+
+    def tick(s):
+        bar.update(s.t, s.steps, s.p.n_fluid)
+        if s.gate_open:
+            sensors.record(s)
 
     status, failure = "finished", None
-    errors = []
+    errors, extents = [], []
+    settle_duration = None
     try:
         if not sim.gate_open:
-            sim.run_until(0.0, tick)
-            sim.open_gate()
+            settle_duration = _settle(sim, tick)
+            log(f"dasph: gate opened after {settle_duration:.3g} s of settling")
+        sensors.record(sim)
         for k, t_snap in enumerate(times):
             sim.run_until(t_snap, tick)
             write_npz(out / "snapshots" / f"{k:04d}.npz", **snapshot_arrays(sim))
+            extents.append(extent(sim))
             if ref is not None and sim.t > 0:
                 errors.append({"t": sim.t, "E": dam_break_error(sim, ref)})
     except StepFailure as exc:
@@ -86,24 +170,43 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         log(f"dasph: {exc}; offending particles written to {out / 'failure.npz'}")
     bar.close(sim.t, sim.steps, sim.p.n_fluid)
     wall = time.perf_counter() - wall0
+    if sensors:
+        sensors.write(out / "sensors.csv")
 
     v1 = sim.p.fluid_volume()
     summary = {
         "title": sc.scene.title, "status": status, "failure": failure,
-        "dims": sim.dims, "active_terms": sim.active,
+        "dims": sc.scene.dims, "active_terms": sim.active,
         "particles": sim.p.n_fluid, "ghosts": sim.p.n_ghost, "steps": sim.steps,
         "rejected_steps": sim.rejected, "wall_time_s": wall, "t_final": sim.t,
         "initial_volume": v0, "final_volume": v1, "volume_relative_change": (v1 - v0) / v0,
         "smoothing_length_initial": sim.l0, "smoothing_length_final": sim.kernel.hs,
-        "snapshot_times": times,
+        "snapshot_times": times, "extent": extents,
     }
+    if settle_duration is not None:
+        summary["settle_duration_s"] = settle_duration
+    if sim.handover_time is not None:
+        summary["handover_time_s"] = sim.handover_time
+    held = [t.held for t in sim.terms if hasattr(t, "held")]
+    if held:
+        summary["particles_held_at_basin_edge"] = held[0]
     if ref is not None:
         summary["analytic"] = sc.scene.analytic
         summary["error_E"] = errors
+    table = observation_table(sc, extents)
+    if table:
+        summary["observations"] = table
+        summary["observations_source"] = sc.observations.source
     write_json(out / "summary.json", summary)
     log(f"dasph: {status} in {wall:.2f} s, {sim.steps} steps; volume change {(v1 - v0) / v0:.2e}")
     for e in errors:
         log(f"dasph:   E({e['t']:.3g} s) = {e['E']:.4f}")
+    if table:
+        log("dasph:   t (s)  quantity            observed (m)  model (m)  difference (m)")
+        for r in table:
+            m = "-" if r["model"] is None else f"{r['model']:.3f}"
+            d = "-" if r["difference"] is None else f"{r['difference']:+.3f}"
+            log(f"dasph:   {r['t']:5.2f}  {r['quantity']:18s}  {r['observed']:12.3f}  {m:>9s}  {d:>14s}")
 
     if (sc.output.plots if plots is None else plots):
         from . import plots as plotmod

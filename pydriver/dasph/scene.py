@@ -24,6 +24,9 @@ def _zeros(n):
     return np.zeros(n, dtype=np.float64)
 
 
+STATE_ARRAYS = ("x", "y", "vol", "wall", "u", "v", "h", "kx", "ky", "ex", "ey", "ident")
+
+
 @dataclass
 class Particles:
     """State of every particle: positions on the bed (s, y), velocities, volumes,
@@ -41,6 +44,7 @@ class Particles:
     ky: np.ndarray = None
     ex: np.ndarray = None
     ey: np.ndarray = None
+    ident: np.ndarray = None      # particle identity (index at creation), kept through reordering
     spacing: float = 0.0          # lattice spacing of the release (m)
     v_initial: float = 0.0        # V of one lattice particle at the release depth (ghost eq. 37)
     h_initial: float = 0.0        # release depth (ghost eq. 37)
@@ -54,6 +58,8 @@ class Particles:
         for name in ("kx", "ky", "ex"):
             if getattr(self, name) is None:
                 setattr(self, name, np.ones(n))
+        if self.ident is None:
+            self.ident = np.arange(n)
 
     @property
     def n(self):
@@ -73,16 +79,23 @@ class Particles:
         """A new particle set with only the particles where keep is true (order kept)."""
         keep = np.asarray(keep, bool)
         arrays = {name: np.ascontiguousarray(getattr(self, name)[keep])
-                  for name in ("x", "y", "vol", "wall", "u", "v", "h", "kx", "ky", "ex", "ey")}
+                  for name in STATE_ARRAYS}
         return Particles(n_fluid=int(keep[: self.n_fluid].sum()), spacing=self.spacing,
                          v_initial=self.v_initial, h_initial=self.h_initial, **arrays)
+
+    def reorder_fluid(self, order: np.ndarray) -> None:
+        """Permute the fluid particles in place (ghosts keep their places)."""
+        nf = self.n_fluid
+        for name in STATE_ARRAYS:
+            a = getattr(self, name)
+            a[:nf] = a[:nf][order]
 
     def fluid_volume(self) -> float:
         return float(self.vol[: self.n_fluid].sum())
 
 
-def _box_lattice(sc: Scene):
-    r, dims = sc.release, sc.scene.dims
+def _box_lattice(sc: Scene, dims: int):
+    r = sc.release
     length = r.s_max - r.s_min
     ns = max(1, int(round(length / r.spacing)))
     ds = length / ns  # the lattice fills the box exactly, so the volume is exact
@@ -97,8 +110,8 @@ def _box_lattice(sc: Scene):
     return S.ravel(), Y.ravel(), np.full(S.size, r.depth * ds * dy), ds, dy
 
 
-def _file_lattice(sc: Scene):
-    r, dims = sc.release, sc.scene.dims
+def _file_lattice(sc: Scene, dims: int):
+    r = sc.release
     path = Path(sc.path).parent / r.file
     cols = ["s", "h"] if dims == 1 else ["s", "y", "h"]
     try:
@@ -131,19 +144,26 @@ def ghost_wall(s_face: float, direction: int, thickness: float, ds: float, y_lat
     return S.ravel(), Y.ravel()
 
 
-def build_particles(sc: Scene) -> Particles:
-    """Release particles plus the ghost walls the scene asks for."""
-    r, b, dims = sc.release, sc.boundaries, sc.scene.dims
+def start_dims(sc: Scene) -> int:
+    """Dimension of the first phase: a hand-over run starts in quasi-2-D."""
+    return 1 if sc.scene.handover else sc.scene.dims
+
+
+def build_particles(sc: Scene, dims: int | None = None) -> Particles:
+    """Release particles plus the ghost walls the scene asks for (dims: of the lattice)."""
+    r, b = sc.release, sc.boundaries
+    dims = start_dims(sc) if dims is None else dims
+    B = sc.numerics.B_channel if (sc.scene.handover and dims == 1) else sc.numerics.B
     if r.kind == "box":
-        x, y, vol, ds, dy = _box_lattice(sc)
+        x, y, vol, ds, dy = _box_lattice(sc, dims)
         depth = r.depth
     else:
-        x, y, vol, ds, dy = _file_lattice(sc)
+        x, y, vol, ds, dy = _file_lattice(sc, dims)
         depth = float(np.max(vol) / (ds if dims == 1 else ds * dy))
     v_init = depth * ds * (1.0 if dims == 1 else dy)
     walls_x, walls_y, walls_id = [x], [y], [np.zeros(len(x), np.int8)]
     if b.back_wall or b.gate:
-        l0 = sc.numerics.B * (ds if dims == 1 else math.sqrt(ds * dy))
+        l0 = B * (ds if dims == 1 else math.sqrt(ds * dy))
         thickness = b.wall_thickness * l0
         s_lo = float(x.min()) - 0.5 * ds
         s_hi = float(x.max()) + 0.5 * ds
@@ -162,3 +182,31 @@ def build_particles(sc: Scene) -> Particles:
                   spacing=ds, v_initial=v_init, h_initial=depth)
     p.u[: len(x)] = r.u0
     return p
+
+
+def cross_lattice(sc: Scene):
+    """Cross-slope lattice of the release (y positions and spacing), used by the hand-over."""
+    r = sc.release
+    width = r.y_max - r.y_min
+    ny = max(1, int(round(width / r.spacing)))
+    dy = width / ny
+    return r.y_min + (np.arange(ny) + 0.5) * dy, dy
+
+
+def extrude(p: Particles, y_lattice: np.ndarray, dy: float) -> Particles:
+    """Quasi-2-D to quasi-3-D hand-over (PHYSICS.md s. 8): every particle is copied
+    across the width at the lattice spacing dy with V_3D = V_1D dy; s, U_s, k_x
+    (and the direction of motion) are copied, U_y = 0, k_y = 1.  Volume and momentum
+    are conserved exactly (the copies sum to V_1D times the width)."""
+    ny = len(y_lattice)
+    idx = np.repeat(np.arange(p.n), ny)
+    out = {name: np.ascontiguousarray(getattr(p, name)[idx]) for name in STATE_ARRAYS}
+    out["y"] = np.ascontiguousarray(np.tile(y_lattice, p.n))
+    out["vol"] = out["vol"] * dy
+    out["v"] = np.zeros(len(idx))
+    out["ky"] = np.ones(len(idx))
+    out["ey"] = np.zeros(len(idx))
+    out["ex"] = np.where(out["ex"] < 0, -1.0, 1.0)
+    out["ident"] = np.arange(len(idx))
+    return Particles(n_fluid=p.n_fluid * ny, spacing=p.spacing, v_initial=p.v_initial * dy,
+                     h_initial=p.h_initial, **out)

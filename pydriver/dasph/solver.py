@@ -22,7 +22,7 @@ import numpy as np
 
 from . import engine
 from .config import Scene
-from .scene import Particles, WALL_GATE, build_particles
+from .scene import Particles, WALL_GATE, build_particles, cross_lattice, extrude, start_dims
 from .terms import Term, active_names, assemble_terms
 from .topography import BedProfile
 
@@ -40,16 +40,21 @@ class Simulation:
 
     def __init__(self, sc: Scene, particles: Particles | None = None):
         self.sc = sc
-        self.dims = sc.scene.dims
+        self.dims = start_dims(sc)
         self.g = sc.scene.g
         self.bed = BedProfile(sc.topography, sc.path)
-        self.p = particles if particles is not None else build_particles(sc)
-        self.terms: list[Term] = assemble_terms(sc, self.bed)
+        self.p = particles if particles is not None else build_particles(sc, self.dims)
+        self.terms: list[Term] = assemble_terms(sc, self.bed, self.dims)
         self.active = active_names(sc, self.bed, self.terms)
+        if sc.scene.handover:
+            self.active.append("handover")
+        self.handover_pending = sc.scene.handover
+        self.handover_time = None
         nm = sc.numerics
-        self.B, self.cfl = nm.B, nm.cfl
+        self.B = nm.B_channel if self.handover_pending else nm.B
+        self.cfl = nm.cfl
         self.dt_min, self.dt_max, self.dt_growth = nm.dt_min, nm.dt_max, nm.dt_growth
-        self.kernel = engine.Kernel(nm.kernel, self.dims, nm.B * self.p.spacing)
+        self.kernel = engine.Kernel(nm.kernel, self.dims, self.B * self.p.spacing)
         self.nb = engine.Neighbours()
         self.t = -sc.boundaries.settle_time if sc.boundaries.gate else 0.0
         self.steps = 0
@@ -85,7 +90,7 @@ class Simulation:
         for t in self.terms:
             t.setup(self)
         self._hooks = {h: [t for t in self.terms if h in t.hooks]
-                       for h in ("copies", "after_depth", "normal_stress", "prepare", "drive", "resist",
+                       for h in ("begin_step", "copies", "after_depth", "normal_stress", "prepare", "drive", "resist",
                                  "after_move")}
         self._slope_done = False
 
@@ -128,6 +133,8 @@ class Simulation:
     # -- step pieces ---------------------------------------------------------------------------
     def neighbours_and_depth(self):
         p = self.p
+        for t in self._hooks["begin_step"]:
+            t.begin_step(self)
         self.n_all = p.n
         for t in self._hooks["copies"]:
             self.n_all = p.n + t.make_copies(self)
@@ -221,7 +228,20 @@ class Simulation:
         self.t += dt
         self.steps += 1
         self.kernel.hs = self.smoothing_length()
+        if self.steps % self.reorder_every == 0:
+            self.sort_by_cell()
         return dt
+
+    reorder_every = 25  # steps between re-sorting the fluid particles by cell
+
+    def sort_by_cell(self):
+        """Re-sort the fluid particles in cell order, so that neighbours are close in
+        memory (the order of the sums changes, deterministically)."""
+        nf = self.p.n_fluid
+        cells = self.nb.cell_of[:nf]
+        if np.all(cells[1:] >= cells[:-1]):
+            return
+        self.p.reorder_fluid(np.argsort(cells, kind="stable"))
 
     def _nonfinite_particles(self, dt):
         """State of the particles a failed step made non-finite (before the step)."""
@@ -241,6 +261,32 @@ class Simulation:
         self.gate_open = True
         self.dt_prev = None
 
+    def hand_over(self):
+        """Quasi-2-D to quasi-3-D (PHYSICS.md s. 8): extrude every particle across the
+        channel, switch to 2-D kernels and the periodic sides."""
+        y_lat, dy = cross_lattice(self.sc)
+        p3 = extrude(self.p, y_lat, dy)
+        self.dims = 2
+        self.B = self.sc.numerics.B
+        self.kernel = engine.Kernel(self.sc.numerics.kernel, 2, self.B * self.p.spacing)
+        self.terms = assemble_terms(self.sc, self.bed, 2)
+        names = active_names(self.sc, self.bed, self.terms) + ["handover"]
+        self.active = list(dict.fromkeys(self.active + names))
+        self.replace_particles(p3)
+        self.initialise_depth()
+        self.dt_prev = None
+        self.handover_pending = False
+        self.handover_time = self.t
+
+    def front(self) -> float:
+        """Most downstream fluid position along s (m)."""
+        return float(self.p.x[: self.p.n_fluid].max())
+
+    def check_events(self):
+        """Events decided by the state: the hand-over when the front reaches the channel end."""
+        if self.handover_pending and self.gate_open and self.front() >= self.sc.topography.channel_end:
+            self.hand_over()
+
     # -- diagnostics -------------------------------------------------------------------------------
     def kinetic_energy(self) -> float:
         p, nf = self.p, self.p.n_fluid
@@ -257,8 +303,12 @@ class Simulation:
         return engine.depth_at_points(s.ravel(), y.ravel(), x, yy,
                                       np.ascontiguousarray(p.vol[:nf]), self.kernel).reshape(s.shape)
 
-    def run_until(self, t_stop: float, on_step=None) -> None:
+    def run_until(self, t_stop: float, on_step=None, stop_when=None) -> None:
+        """Step to t_stop (exactly), or until stop_when(sim) is true."""
         while self.t < t_stop - 1e-12:
             self.step(t_stop - self.t)
+            self.check_events()
             if on_step is not None:
                 on_step(self)
+            if stop_when is not None and stop_when(self):
+                return

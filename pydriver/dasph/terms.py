@@ -166,12 +166,21 @@ class BasalFriction(Term):
 
 class GhostWalls(Term):
     """Ghost back wall and gate: depth = kernel-weighted mean fluid depth (eq. 36),
-    volume V = V_initial h_ghost / h_initial (eq. 37), used in the next step's sums."""
+    volume V = V_initial h_ghost / h_initial (eq. 37).  The new volumes take effect
+    at the start of the next step, so every sum of a step sees the same volumes."""
     name = "walls"
-    hooks = ("after_depth",)
+    hooks = ("begin_step", "after_depth")
 
     def setup(self, sim):
         self.hbar = np.zeros(sim.p.n)
+        self.pending = False
+
+    def begin_step(self, sim):
+        p = sim.p
+        nf = p.n_fluid
+        if self.pending:
+            np.multiply(p.h[nf:], p.v_initial / p.h_initial, out=p.vol[nf:])
+            self.pending = False
 
     def after_depth(self, sim):
         p = sim.p
@@ -180,7 +189,7 @@ class GhostWalls(Term):
             return
         engine.fluid_mean_depth(sim.nb, nf, n, nf, p.h, sim.kernel, self.hbar)
         p.h[nf:] = self.hbar[nf:]
-        np.multiply(p.h[nf:], p.v_initial / p.h_initial, out=p.vol[nf:])
+        self.pending = True
 
 
 class PeriodicSides(Term):
@@ -215,9 +224,9 @@ class PeriodicSides(Term):
         n = p.n
         ext = sim.ext
         m = n + ncopy
-        engine._core.fill_periodic_copies(n, ncopy, self.src[:ncopy], self.y_hi - self.y_lo,
-                                          ext["x"][:m], ext["y"][:m], ext["vol"][:m], ext["u"][:m],
-                                          ext["v"][:m])
+        if ncopy:
+            engine._core.fill_periodic_copies(n, self.src[:ncopy], self.y_hi - self.y_lo, ext["x"][:m],
+                                              ext["y"][:m], ext["vol"][:m], ext["u"][:m], ext["v"][:m])
         return ncopy
 
     def after_move(self, sim):
@@ -255,13 +264,14 @@ class BasinEdge(Term):
             np.maximum(u, 0.0, out=u, where=out)
 
 
-def assemble_terms(sc: Scene, bed) -> list[Term]:
-    """The terms this scene calls for, in the order the solver applies them."""
+def assemble_terms(sc: Scene, bed, dims: int) -> list[Term]:
+    """The terms this scene calls for in a phase of dimension dims, in the order the
+    solver applies them."""
     m, b = sc.material, sc.boundaries
     terms: list[Term] = []
     if b.back_wall or b.gate:
         terms.append(GhostWalls())
-    if sc.scene.dims == 2 and b.periodic_sides:
+    if dims == 2 and b.periodic_sides:
         terms.append(PeriodicSides(sc))
         terms.append(BasinEdge(sc))
     if bed.has_curvature:

@@ -1,0 +1,243 @@
+"""Quasi-3-D: 2-D sums with periodic copies and ghosts, walls, periodic channel sides,
+the hand-over, symmetric collapse, curvature, static friction in 2-D (PHYSICS.md ss. 1, 4, 6, 8)."""
+import math
+
+import numpy as np
+import pytest
+
+from dasph import engine
+from dasph.config import build_scene
+from dasph.scene import FLUID, WALL_GATE
+from dasph.solver import Simulation
+from dasph.terms import BasinEdge, Curvature, GhostWalls, PeriodicSides
+
+
+def channel_scene(dims=2, slope=0.0, rheology="frictionless", periodic=True, channel_end=1e30, width=1.0,
+                  length=4.0, depth=0.5, spacing=0.05, B=4.0, walls=False, gate=False, handover=False, **material):
+    raw = {
+        "scene": {"dims": dims, "t_end": 5.0, "handover": handover},
+        "material": {"rheology": rheology, **material},
+        "topography": {"seg_length": [200.0], "seg_slope": [slope], "s_start": -100.0,
+                       "channel_end": channel_end, "channel_width": width, "basin_width": 20.0},
+        "release": {"s_min": -length / 2, "s_max": length / 2, "y_min": -width / 2, "y_max": width / 2,
+                    "depth": depth, "spacing": spacing},
+        "boundaries": {"periodic_sides": periodic, "back_wall": walls, "gate": gate,
+                       "settle_time": 1.0 if gate else 0.0},
+        "numerics": {"B": B, "B_channel": 10.0},
+    }
+    return build_scene(raw)
+
+
+def poly6_2d(r, l):
+    return np.where(r < l, 4 / (math.pi * l**2) * (1 - np.minimum(r / l, 1) ** 2) ** 3, 0.0)
+
+
+def test_2d_depth_with_periodic_copies_and_ghosts_equals_brute_force():
+    sc = channel_scene(walls=True, gate=True, width=0.6, length=1.0, spacing=0.05)
+    sim = Simulation(sc)
+    p = sim.p
+    rng = np.random.default_rng(3)
+    nf = p.n_fluid
+    p.x[:nf] += rng.uniform(-0.01, 0.01, nf)  # disorder the lattice
+    p.y[:nf] += rng.uniform(-0.01, 0.01, nf)
+    sim.neighbours_and_depth()
+    vol = p.vol  # ghost volumes change only at the start of a step: the sums all see these
+    l, w = sim.kernel.hs, 0.6
+    # independent images: every particle inside the channel, shifted by -w, 0, +w
+    X = np.concatenate([p.x, p.x, p.x])
+    Y = np.concatenate([p.y, p.y - w, p.y + w])
+    V = np.concatenate([vol, vol, vol])
+    r = np.hypot(p.x[:nf, None] - X[None, :], p.y[:nf, None] - Y[None, :])
+    np.testing.assert_allclose(p.h[:nf], (V * poly6_2d(r, l)).sum(1), rtol=1e-11)
+    assert sim.n_all > p.n  # copies were made
+    # depth gradient against the same images
+    grad = [t for t in sim.terms if t.name == "pressure_gradient"][0]
+    grad.prepare(sim)
+    dx = p.x[:nf, None] - X[None, :]
+    dy = p.y[:nf, None] - Y[None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where((r > 0) & (r < l), -30 / (math.pi * l**3) * (1 - r / l) ** 2 / r, 0.0)
+    np.testing.assert_allclose(grad.dhdx, (V * f * dx).sum(1), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(grad.dhdy, (V * f * dy).sum(1), rtol=1e-9, atol=1e-12)
+
+
+def test_reservoir_behind_closed_gate_on_slope_settles_and_stays():
+    sc = channel_scene(slope=30.0, rheology="voellmy", phi_bed=[20.0], xi=50.0, earth_pressure=True, phi_int=32.0,
+                       width=0.2, length=0.4, depth=0.2, spacing=0.02, walls=True, gate=True)
+    sim = Simulation(sc)
+    p = sim.p
+    s_back, s_gate = -0.2, 0.2
+    v0 = p.fluid_volume()
+    ke = []
+    while sim.t < 0.0 - 1e-12:
+        sim.step(-sim.t)
+        nf = sim.p.n_fluid
+        assert sim.p.x[:nf].min() > s_back and sim.p.x[:nf].max() < s_gate, "fluid crossed a wall"
+        ke.append(sim.kinetic_energy())
+    assert max(ke) > 0
+    assert ke[-1] < 1e-6 * max(ke)
+    assert abs(sim.p.fluid_volume() - v0) <= 1e-12 * v0
+
+
+def test_uniform_layer_in_periodic_channel_stays_uniform_and_crosses_seams_unchanged():
+    sc = channel_scene(slope=10.0, width=0.5, length=20.0, spacing=0.05)
+    sim = Simulation(sc)
+    p = sim.p
+    nf = p.n_fluid
+    v0 = 1.0
+    p.v[:nf] = v0                     # sideways drift: every particle crosses a seam
+    middle = np.abs(p.x[:nf]) < 3.0   # out of reach of the ends' rarefactions (c = 2.2 m/s) by t = 1 s
+    ids = p.ident[:nf][middle]
+    y0 = dict(zip(p.ident[:nf], p.y[:nf].copy()))
+    sim.run_until(1.0)
+    nf = sim.p.n_fluid
+    pos = {i: k for k, i in enumerate(sim.p.ident[:nf])}
+    k = np.array([pos[i] for i in ids])
+    a = 9.81 * math.sin(math.radians(10.0))
+    np.testing.assert_allclose(sim.p.v[k], v0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.p.u[k], a * sim.t, rtol=1e-10)
+    expected_y = (np.array([y0[i] for i in ids]) + v0 * sim.t + 0.25) % 0.5 - 0.25
+    np.testing.assert_allclose(sim.p.y[k], expected_y, atol=1e-9)
+    assert [t for t in sim.terms if isinstance(t, PeriodicSides)][0].wrapped >= len(ids)
+    h = sim.p.h[k]
+    assert h.std() < 1e-10 * h.mean()
+
+
+def test_handover_conserves_volume_and_momentum_to_round_off():
+    sc = channel_scene(slope=20.0, handover=True, channel_end=3.0, width=0.4, length=2.0, spacing=0.02)
+    sim = Simulation(sc)
+    assert sim.dims == 1
+    sim.run_until(0.3)
+    p1 = sim.p
+    nf1 = p1.n_fluid
+    width = 0.4
+    vol1 = p1.vol[:nf1].sum() * width
+    mom1 = (p1.vol[:nf1] * p1.u[:nf1]).sum() * width
+    kx1 = p1.kx[:nf1].copy()
+    sim.hand_over()
+    p3 = sim.p
+    nf3 = p3.n_fluid
+    assert sim.dims == 2 and nf3 == nf1 * 20
+    assert p3.vol[:nf3].sum() == pytest.approx(vol1, rel=1e-13)
+    assert (p3.vol[:nf3] * p3.u[:nf3]).sum() == pytest.approx(mom1, rel=1e-13)
+    assert np.all(p3.v[:nf3] == 0) and np.all(p3.ky[:nf3] == 1.0)
+    np.testing.assert_array_equal(np.sort(p3.kx[:nf3]), np.sort(np.repeat(kx1, 20)))
+    assert "periodic_sides" in sim.active and "handover" in sim.active
+
+
+def test_handover_happens_when_the_front_reaches_the_channel_end():
+    sc = channel_scene(slope=20.0, handover=True, channel_end=1.5, width=0.4, length=2.0, spacing=0.02)
+    sim = Simulation(sc)
+    sim.run_until(1.0, stop_when=lambda s: s.dims == 2)
+    assert sim.dims == 2 and sim.handover_time is not None
+    assert sim.front() >= 1.5 - 0.2  # the front had just reached the end when the flow was extruded
+
+
+def test_periodic_3d_run_reproduces_the_quasi_2d_run():
+    """A dam break kept periodic all the way: the 2-D front equals the 1-D front within one l."""
+    kw = dict(length=4.0, depth=0.5, width=0.5, spacing=0.025, B=8.0)
+    one = Simulation(channel_scene(dims=1, periodic=False, **kw))
+    two = Simulation(channel_scene(dims=2, periodic=True, **kw))
+    assert one.kernel.hs == pytest.approx(two.kernel.hs, rel=0.02)  # the same l at the start
+    one.run_until(0.8)
+    two.run_until(0.8)
+    # l then grows differently (1-D: with the stretch, 2-D: with its square root)
+    assert abs(one.front() - two.front()) < min(one.kernel.hs, two.kernel.hs)
+    nf = two.p.n_fluid
+    assert np.abs(two.p.v[:nf]).max() < 1e-9 * np.abs(two.p.u[:nf]).max()
+
+
+def test_circular_column_collapses_symmetrically(tmp_path):
+    spacing, radius = 0.05, 1.0
+    g = np.arange(-radius, radius, spacing) + spacing / 2
+    S, Y = np.meshgrid(g, g, indexing="ij")
+    inside = S**2 + Y**2 <= radius**2
+    rows = "\n".join(f"{s:.6f},{y:.6f},1.0" for s, y in zip(S[inside], Y[inside]))
+    (tmp_path / "column.csv").write_text("s,y,h\n" + rows + "\n")
+    sc = build_scene({
+        "scene": {"dims": 2, "t_end": 1.0},
+        "material": {"rheology": "frictionless"},
+        "topography": {"seg_length": [100.0], "seg_slope": [0.0], "s_start": -50.0},
+        "release": {"kind": "file", "file": "column.csv", "spacing": spacing},
+        "numerics": {"B": 4.0},
+    }, tmp_path / "scene.nml")
+    sim = Simulation(sc)
+    v0 = sim.p.fluid_volume()
+    sim.run_until(0.4)
+    nf = sim.p.n_fluid
+    x, y = sim.p.x[:nf], sim.p.y[:nf]
+    ang = np.arctan2(y, x)
+    rad = np.hypot(x, y)
+    fronts = [rad[(ang >= a) & (ang < a + np.pi / 8)].max() for a in -np.pi + np.pi / 8 * np.arange(16)]
+    assert max(fronts) > 1.5 * radius  # it did collapse
+    assert max(fronts) - min(fronts) < sim.kernel.hs
+    assert abs(sim.p.fluid_volume() - v0) <= 1e-12 * v0
+
+
+def test_normal_stress_includes_centripetal_term_on_a_circular_arc():
+    R, th1, th2 = 10.0, 30.0, 5.0
+    arc = R * math.radians(th1 - th2)
+    sc = build_scene({
+        "scene": {"dims": 1, "t_end": 1.0},
+        "material": {"rheology": "frictionless"},
+        "topography": {"seg_length": [50.0, 50.0], "seg_slope": [th1, th2], "s_start": -50.0,
+                       "transition": "arc", "radius": R},
+        "release": {"s_min": -0.45 * arc, "s_max": 0.45 * arc, "depth": 0.1, "spacing": 0.01, "u0": 6.0},
+    })
+    sim = Simulation(sc)
+    assert any(isinstance(t, Curvature) for t in sim.terms)
+    sim.neighbours_and_depth()
+    sim.bed_state()
+    nf = sim.p.n_fluid
+    s = sim.p.x[:nf]
+    theta = math.radians(th1) + (s + 0.5 * arc) / arc * math.radians(th2 - th1)  # linear along the arc
+    expected = 9.81 * np.cos(theta) + 6.0**2 / R
+    np.testing.assert_allclose(sim.gn, expected, rtol=1e-6)
+
+
+def test_plane_scene_computes_no_curvature_copies_ghosts_or_handover():
+    sim = Simulation(channel_scene(periodic=False))
+    names = set(sim.active)
+    assert not names & {"curvature", "periodic_sides", "back_wall", "gate", "handover", "basin_edge"}
+    assert not any(isinstance(t, (Curvature, PeriodicSides, GhostWalls, BasinEdge)) for t in sim.terms)
+    assert sim.n_all == sim.p.n == sim.p.n_fluid
+
+
+def test_granular_pile_gentler_than_friction_angle_stays_at_rest_in_2d(tmp_path):
+    spacing = 0.05
+    g = np.arange(-2.0, 2.0, spacing) + spacing / 2
+    S, Y = np.meshgrid(g, g, indexing="ij")
+    h = np.clip(0.25 * (2.0 - np.maximum(np.abs(S), np.abs(Y))), 0, 0.3)  # surface slopes 0.25
+    keep = h > 0
+    rows = "\n".join(f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in zip(S[keep], Y[keep], h[keep]))
+    (tmp_path / "pile.csv").write_text("s,y,h\n" + rows + "\n")
+    sc = build_scene({
+        "scene": {"dims": 2, "t_end": 2.0},
+        "material": {"rheology": "voellmy", "phi_bed": [35.0], "earth_pressure": True, "phi_int": 38.0},
+        "topography": {"seg_length": [100.0], "seg_slope": [8.0], "s_start": -50.0},
+        "release": {"kind": "file", "file": "pile.csv", "spacing": spacing},
+        "numerics": {"B": 4.0},
+    }, tmp_path / "scene.nml")
+    sim = Simulation(sc)
+    x0, y0 = sim.p.x.copy(), sim.p.y.copy()
+    sim.run_until(2.0)
+    assert sim.steps > 50
+    order = np.argsort(sim.p.ident)  # particles are re-sorted by cell during the run
+    assert np.max(np.abs(sim.p.x[order] - x0)) == 0.0 and np.max(np.abs(sim.p.y[order] - y0)) == 0.0
+
+
+def test_friction_zones_decelerate_at_their_own_rates():
+    sc = build_scene({
+        "scene": {"dims": 1, "t_end": 1.0},
+        "material": {"rheology": "voellmy", "phi_bed": [10.0, 30.0]},
+        "topography": {"seg_length": [100.0, 100.0], "seg_slope": [0.0, 0.0], "s_start": -100.0,
+                       "transition": "kink"},
+        "release": {"s_min": -60.0, "s_max": 60.0, "depth": 0.5, "spacing": 0.1, "u0": 5.0},
+    })
+    sim = Simulation(sc)
+    nf = sim.p.n_fluid
+    up = int(np.argmin(np.abs(sim.p.x[:nf] + 30)))
+    dn = int(np.argmin(np.abs(sim.p.x[:nf] - 30)))
+    sim.run_until(0.2)
+    assert sim.p.u[up] == pytest.approx(5.0 - 9.81 * math.tan(math.radians(10)) * 0.2, rel=1e-9)
+    assert sim.p.u[dn] == pytest.approx(5.0 - 9.81 * math.tan(math.radians(30)) * 0.2, rel=1e-9)
