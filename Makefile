@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 # meson and ninja live in the virtual environment; the editable install rebuilds from it on import
 export PATH := $(abspath $(VENV))/bin:$(PATH)
-DEPS := meson-python meson ninja numpy scipy matplotlib f90nml pytest
+DEPS := meson-python meson ninja numpy scipy matplotlib f90nml pytest pillow psutil "dask[distributed]"
 
 .PHONY: setup test run bench accuracy docs clean
 
@@ -35,6 +35,9 @@ run: setup
 
 accuracy: setup
 	$(PY) benchmarks/accuracy_cost.py
+
+bench: setup
+	$(PY) benchmarks/run_all.py
 
 docs: setup
 	$(PY) -m dasph.config > docs/input.md
