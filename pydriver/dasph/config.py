@@ -104,8 +104,13 @@ SCHEMA: dict[str, list[Key]] = {
         _k("s_max", "float", 0.0, "m", "box: downstream end of the release along s"),
         _k("y_min", "float", -1.0, "m", "box, dims = 2: extent across"),
         _k("y_max", "float", 1.0, "m", "box, dims = 2: extent across"),
-        _k("depth", "float", 10.0, "m", "box: uniform depth", positive=True),
+        _k("depth", "float", 10.0, "m", "box: depth (at s_max where depth_gradient is set)", positive=True),
+        _k("depth_gradient", "float", 0.0, "-",
+           "box: d(depth)/ds, so depth = depth + depth_gradient (s - s_max) (a sloping free surface)"),
         _k("spacing", "float", NONE, "m", "lattice spacing (give spacing or n_particles)", positive=True),
+        _k("spacing_y", "float", NONE, "m",
+           "box, dims = 2: cross-slope lattice spacing (default: spacing); also the hand-over's slice spacing",
+           positive=True),
         _k("n_particles", "int", NONE, "-", "box: number of particles (sets spacing); give spacing or this",
            positive=True),
         _k("file", "str", NONE, "-", "file: CSV lattice s,h (dims 1) or s,y,h (dims 2), relative to the scene"),
@@ -380,6 +385,10 @@ def validate(sc: Scene) -> Scene:
         n_s = (r.s_max - r.s_min) / r.spacing
         if n_s < 1.0:
             raise InputError(p, "release", "spacing", f"is larger than the release ({r.s_max - r.s_min} m)")
+        h_min = r.depth + r.depth_gradient * (r.s_min - r.s_max)
+        if h_min <= 0:
+            raise InputError(p, "release", "depth_gradient",
+                             f"makes the depth at s_min {h_min:.3g} m (it must stay > 0)")
     else:
         if r.file is None:
             raise InputError(p, "release", "file", "is required for kind = 'file'")

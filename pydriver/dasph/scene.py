@@ -94,20 +94,24 @@ class Particles:
         return float(self.vol[: self.n_fluid].sum())
 
 
+def release_depth(r, s):
+    """Depth of a box release at s: depth at s_max, varying linearly with depth_gradient."""
+    return r.depth + r.depth_gradient * (np.asarray(s, float) - r.s_max)
+
+
 def _box_lattice(sc: Scene, dims: int):
     r = sc.release
     length = r.s_max - r.s_min
     ns = max(1, int(round(length / r.spacing)))
     ds = length / ns  # the lattice fills the box exactly, so the volume is exact
     s = r.s_min + (np.arange(ns) + 0.5) * ds
+    h = release_depth(r, s)  # linear in s, so the midpoint rule is exact per particle
     if dims == 1:
-        return s, np.zeros_like(s), np.full(ns, r.depth * ds), ds, ds
-    width = r.y_max - r.y_min
-    ny = max(1, int(round(width / r.spacing)))
-    dy = width / ny
-    yy = r.y_min + (np.arange(ny) + 0.5) * dy
+        return s, np.zeros_like(s), h * ds, ds, 1.0
+    yy, dy = cross_lattice(sc)
     S, Y = np.meshgrid(s, yy, indexing="ij")
-    return S.ravel(), Y.ravel(), np.full(S.size, r.depth * ds * dy), ds, dy
+    H, _ = np.meshgrid(h, yy, indexing="ij")
+    return S.ravel(), Y.ravel(), H.ravel() * ds * dy, ds, dy
 
 
 def _file_lattice(sc: Scene, dims: int):
@@ -132,7 +136,7 @@ def _file_lattice(sc: Scene, dims: int):
     sp = r.spacing
     area = sp if dims == 1 else sp * sp
     y = np.zeros(len(data)) if dims == 1 else data[:, 1]
-    return data[:, 0], y, data[:, -1] * area, sp, sp
+    return data[:, 0], y, data[:, -1] * area, sp, (1.0 if dims == 1 else sp)
 
 
 def ghost_wall(s_face: float, direction: int, thickness: float, ds: float, y_lattice: np.ndarray):
@@ -142,6 +146,20 @@ def ghost_wall(s_face: float, direction: int, thickness: float, ds: float, y_lat
     s = s_face + direction * (np.arange(nlayers) + 0.5) * ds
     S, Y = np.meshgrid(s, y_lattice, indexing="ij")
     return S.ravel(), Y.ravel()
+
+
+def _release_extent(sc: Scene):
+    r = sc.release
+    if r.kind == "box":
+        return r.s_min, r.s_max
+    x, _, _, ds, _ = _file_lattice(sc, 1)
+    return float(x.min()) - 0.5 * ds, float(x.max()) + 0.5 * ds
+
+
+def wall_faces(sc: Scene) -> dict:
+    """Faces of the ghost walls: {wall id: (s of the face, +1 fluid downslope / -1 upslope)}."""
+    s_lo, s_hi = _release_extent(sc)
+    return {WALL_BACK: (s_lo, +1), WALL_GATE: (s_hi, -1)}
 
 
 def start_dims(sc: Scene) -> int:
@@ -156,30 +174,36 @@ def build_particles(sc: Scene, dims: int | None = None) -> Particles:
     B = sc.numerics.B_channel if (sc.scene.handover and dims == 1) else sc.numerics.B
     if r.kind == "box":
         x, y, vol, ds, dy = _box_lattice(sc, dims)
-        depth = r.depth
     else:
         x, y, vol, ds, dy = _file_lattice(sc, dims)
-        depth = float(np.max(vol) / (ds if dims == 1 else ds * dy))
-    v_init = depth * ds * (1.0 if dims == 1 else dy)
-    walls_x, walls_y, walls_id = [x], [y], [np.zeros(len(x), np.int8)]
+    area = ds * dy  # plan area (1-D: length) per lattice particle
+    # eq. 37 needs V_initial / h_initial, the plan area of one lattice particle
+    h_ref = 1.0
+    v_init = area * h_ref
+    walls_x, walls_y, walls_id, walls_v = [x], [y], [np.zeros(len(x), np.int8)], [vol]
     if b.back_wall or b.gate:
         l0 = B * (ds if dims == 1 else math.sqrt(ds * dy))
         thickness = b.wall_thickness * l0
         s_lo = float(x.min()) - 0.5 * ds
         s_hi = float(x.max()) + 0.5 * ds
         y_lat = np.zeros(1) if dims == 1 else np.unique(y)
-        if b.back_wall:
-            gx, gy = ghost_wall(s_lo, -1, thickness, ds, y_lat)
-            walls_x.append(gx); walls_y.append(gy); walls_id.append(np.full(len(gx), WALL_BACK, np.int8))
-        if b.gate:
-            gx, gy = ghost_wall(s_hi, +1, thickness, ds, y_lat)
-            walls_x.append(gx); walls_y.append(gy); walls_id.append(np.full(len(gx), WALL_GATE, np.int8))
+        faces = [(b.back_wall, s_lo, -1, WALL_BACK), (b.gate, s_hi, +1, WALL_GATE)]
+        for wanted, face, direction, wid in faces:
+            if not wanted:
+                continue
+            gx, gy = ghost_wall(face, direction, thickness, ds, y_lat)
+            # start from the depth of the fluid at the face (nearest release particle)
+            h_face = vol[np.argmin(np.abs(x - face))] / area
+            walls_x.append(gx); walls_y.append(gy)
+            walls_id.append(np.full(len(gx), wid, np.int8))
+            walls_v.append(np.full(len(gx), area * h_face))
     X = np.ascontiguousarray(np.concatenate(walls_x))
     Y = np.ascontiguousarray(np.concatenate(walls_y))
     wall = np.concatenate(walls_id)
-    V = np.concatenate([vol, np.full(len(X) - len(x), v_init)])
+    V = np.concatenate(walls_v)
+    spacing = ds if dims == 1 else math.sqrt(ds * dy)
     p = Particles(x=X, y=Y, vol=np.ascontiguousarray(V), n_fluid=len(x), wall=wall,
-                  spacing=ds, v_initial=v_init, h_initial=depth)
+                  spacing=spacing, v_initial=v_init, h_initial=h_ref)
     p.u[: len(x)] = r.u0
     return p
 
@@ -188,7 +212,7 @@ def cross_lattice(sc: Scene):
     """Cross-slope lattice of the release (y positions and spacing), used by the hand-over."""
     r = sc.release
     width = r.y_max - r.y_min
-    ny = max(1, int(round(width / r.spacing)))
+    ny = max(1, int(round(width / (r.spacing_y or r.spacing))))
     dy = width / ny
     return r.y_min + (np.arange(ny) + 0.5) * dy, dy
 
@@ -208,5 +232,5 @@ def extrude(p: Particles, y_lattice: np.ndarray, dy: float) -> Particles:
     out["ey"] = np.zeros(len(idx))
     out["ex"] = np.where(out["ex"] < 0, -1.0, 1.0)
     out["ident"] = np.arange(len(idx))
-    return Particles(n_fluid=p.n_fluid * ny, spacing=p.spacing, v_initial=p.v_initial * dy,
-                     h_initial=p.h_initial, **out)
+    return Particles(n_fluid=p.n_fluid * ny, spacing=math.sqrt(p.spacing * dy),
+                     v_initial=p.v_initial * dy, h_initial=p.h_initial, **out)

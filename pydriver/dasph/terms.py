@@ -167,13 +167,38 @@ class BasalFriction(Term):
 class GhostWalls(Term):
     """Ghost back wall and gate: depth = kernel-weighted mean fluid depth (eq. 36),
     volume V = V_initial h_ghost / h_initial (eq. 37).  The new volumes take effect
-    at the start of the next step, so every sum of a step sees the same volumes."""
+    at the start of the next step, so every sum of a step sees the same volumes.
+
+    The ghosts continue the fluid's depth field through the wall (no spurious
+    gradient at its face), but a continued depth field exerts no force on a particle
+    that gravity drives into the wall; on a slope such particles would seep through.
+    So the wall faces are also kinematic: a fluid particle that would cross a face is
+    put back on it with its velocity component into the wall removed (an inelastic
+    wall), which is how "no fluid particle may cross a wall" is guaranteed."""
     name = "walls"
-    hooks = ("begin_step", "after_depth")
+    hooks = ("begin_step", "after_depth", "after_move")
+
+    def __init__(self, sc: Scene, faces: dict):
+        self.faces = faces  # wall id -> (s of the face, +1 if fluid lies downslope of it)
 
     def setup(self, sim):
         self.hbar = np.zeros(sim.p.n)
         self.pending = False
+        self.present = [(s, side) for wid, (s, side) in self.faces.items() if np.any(sim.p.wall == wid)]
+
+    def after_move(self, sim):
+        p = sim.p
+        nf = p.n_fluid
+        x, u = p.x[:nf], p.u[:nf]
+        for s_face, side in self.present:
+            if side > 0 and x.min() < s_face:      # back wall: fluid lies downslope
+                held = x < s_face
+                x[held] = s_face
+                np.maximum(u, 0.0, out=u, where=held)
+            elif side < 0 and x.max() > s_face:    # gate: fluid lies upslope
+                held = x > s_face
+                x[held] = s_face
+                np.minimum(u, 0.0, out=u, where=held)
 
     def begin_step(self, sim):
         p = sim.p
@@ -270,7 +295,8 @@ def assemble_terms(sc: Scene, bed, dims: int) -> list[Term]:
     m, b = sc.material, sc.boundaries
     terms: list[Term] = []
     if b.back_wall or b.gate:
-        terms.append(GhostWalls())
+        from .scene import wall_faces
+        terms.append(GhostWalls(sc, wall_faces(sc)))
     if dims == 2 and b.periodic_sides:
         terms.append(PeriodicSides(sc))
         terms.append(BasinEdge(sc))
