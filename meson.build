@@ -29,6 +29,7 @@ core_wrappers = custom_target('_core_wrappers',
 
 physics_sources = files(
   'fortran/kinds.f90',
+  'fortran/parallel.f90',
   'fortran/kernels.f90',
   'fortran/binning.f90',
   'fortran/kernel_sums.f90',
@@ -65,7 +66,9 @@ py.install_sources(
     'pydriver/dasph/analytic.py',
     'pydriver/dasph/cli.py',
     'pydriver/dasph/config.py',
+    'pydriver/dasph/diagnostics.py',
     'pydriver/dasph/engine.py',
+    'pydriver/dasph/monitor.py',
     'pydriver/dasph/output.py',
     'pydriver/dasph/plots.py',
     'pydriver/dasph/progress.py',

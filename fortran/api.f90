@@ -128,7 +128,7 @@ subroutine depth_at_points(np, px, py, n, x, y, vol, family, dims, hs, xmin, ymi
   real(c_double) :: acc
 
   kern = make_kernel(family, dims, hs)
-  !$omp parallel private(buf, m, k, j, acc)
+  !$omp parallel private(buf, m, k, j, acc) if(np >= 1000)
   allocate(buf(64))
   !$omp do schedule(static)
   do p = 1, np

@@ -3,6 +3,7 @@
 !> Python driver builds once per scene (planes, arcs or splines alike).
 module bed_profile
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   implicit none
   private
   public :: bed_slope, bed_curvature, zone_value
@@ -40,7 +41,7 @@ contains
     integer(ip) :: i
     real(dp) :: th
 
-    !$omp parallel do schedule(static) private(th)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(th)
     do i = 1, n
       th = interpolate(s(i), m, s0, ds, theta_tab)
       sin_t(i) = sin(th)
@@ -56,7 +57,7 @@ contains
     real(dp), intent(out) :: kappa(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       kappa(i) = interpolate(s(i), m, s0, ds, kappa_tab)
     end do
@@ -70,7 +71,7 @@ contains
     real(dp), intent(out) :: f(n)
     integer(ip) :: i, z
 
-    !$omp parallel do schedule(static) private(z)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(z)
     do i = 1, n
       z = 1
       do while (z < nz)

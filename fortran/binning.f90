@@ -10,6 +10,7 @@
 !> everywhere, matching the kernels, which are zero there).
 module binning
   use dasph_kinds, only: dp, ip, lp
+  use parallel_thresholds, only: min_pair_targets
   implicit none
   private
   public :: cell_side, build_cells, gather_neighbours, build_neighbour_list
@@ -113,7 +114,7 @@ contains
 
     allocate(ncount(nt))
 
-    !$omp parallel do schedule(static) private(m, nothing)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m, nothing)
     do i = 1, nt
       call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
                              cell_start, cell_members, support, 0_ip, nothing, m)
@@ -132,7 +133,7 @@ contains
     ntot = nstart(nt + 1) - 1
     if (ntot > cap) return
 
-    !$omp parallel do schedule(static) private(m)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m)
     do i = 1, nt
       call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
                              cell_start, cell_members, support, ncount(i), &

@@ -10,6 +10,7 @@
 !> (effective) basal friction angle, phi_b <= phi_int (the driver clamps it).
 module earth_pressure
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   implicit none
   private
   public :: kx_bounds, ky_bounds, motion_direction, earth_pressure_update
@@ -45,7 +46,7 @@ contains
     integer(ip) :: i
     real(dp) :: speed
 
-    !$omp parallel do schedule(static) private(speed)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(speed)
     do i = 1, n
       speed = sqrt(u(i) * u(i) + v(i) * v(i))
       if (speed > 0.0_dp) then
@@ -66,7 +67,7 @@ contains
     integer(ip) :: i
     real(dp) :: e11, e22, lo, hi
 
-    !$omp parallel do schedule(static) private(e11, e22, lo, hi)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(e11, e22, lo, hi)
     do i = 1, n
       ! strain rates along e1 = (ex, ey) and e2 = (-ey, ex)
       e11 = ex(i) * (dudx(i) * ex(i) + dudy(i) * ey(i)) + ey(i) * (dvdx(i) * ex(i) + dvdy(i) * ey(i))

@@ -6,6 +6,7 @@
 !> periodic copies) contribute as neighbours only.
 module kernel_sums
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pair_targets
   use kernels, only: kernel_t, depth_weight, gradient_factor, laplacian_weight
   implicit none
   private
@@ -22,7 +23,7 @@ contains
     integer(ip) :: i, k, j
     real(dp) :: acc, dx, dy
 
-    !$omp parallel do schedule(static) private(k, j, acc, dx, dy)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, acc, dx, dy)
     do i = 1, nt
       acc = 0.0_dp
       do k = nstart(i), nstart(i + 1) - 1
@@ -45,7 +46,7 @@ contains
     integer(ip) :: i, k, j
     real(dp) :: gx, gy, dx, dy, f
 
-    !$omp parallel do schedule(static) private(k, j, gx, gy, dx, dy, f)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, gx, gy, dx, dy, f)
     do i = 1, nt
       gx = 0.0_dp
       gy = 0.0_dp
@@ -73,7 +74,7 @@ contains
     integer(ip) :: i, k, j
     real(dp) :: dx, dy, f, du, dv, axx, axy, ayx, ayy
 
-    !$omp parallel do schedule(static) private(k, j, dx, dy, f, du, dv, axx, axy, ayx, ayy)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, dx, dy, f, du, dv, axx, axy, ayx, ayy)
     do i = 1, nt
       axx = 0.0_dp; axy = 0.0_dp; ayx = 0.0_dp; ayy = 0.0_dp
       do k = nstart(i), nstart(i + 1) - 1
@@ -107,7 +108,7 @@ contains
     integer(ip) :: i, k, j
     real(dp) :: dx, dy, w, su, sv
 
-    !$omp parallel do schedule(static) private(k, j, dx, dy, w, su, sv)
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, dx, dy, w, su, sv)
     do i = 1, nt
       su = 0.0_dp
       sv = 0.0_dp
@@ -137,7 +138,7 @@ contains
     integer(ip) :: i, k, j
     real(dp) :: dx, dy, w, sw, swh
 
-    !$omp parallel do schedule(static) private(k, j, dx, dy, w, sw, swh)
+    !$omp parallel do schedule(static) if(i1 - i0 + 1 >= min_pair_targets) private(k, j, dx, dy, w, sw, swh)
     do i = i0, i1
       sw = 0.0_dp
       swh = 0.0_dp

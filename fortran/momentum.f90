@@ -3,6 +3,7 @@
 !> sigma_z / (rho h) is carried per particle as the effective normal gravity gn.
 module momentum
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   implicit none
   private
   public :: set_gravity, bed_normal_gravity, add_centripetal, add_hydrostatic_pressure, &
@@ -17,7 +18,7 @@ contains
     real(dp), intent(out) :: ax(n), ay(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       ax(i) = g * sin_t(i)
       ay(i) = 0.0_dp
@@ -32,7 +33,7 @@ contains
     real(dp), intent(out) :: gn(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       gn(i) = g * cos_t(i)
     end do
@@ -47,7 +48,7 @@ contains
     real(dp), intent(inout) :: gn(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       gn(i) = max(gn(i) + u(i) * u(i) * kappa(i), 0.0_dp)
     end do
@@ -61,7 +62,7 @@ contains
     real(dp), intent(inout) :: ax(n), ay(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       ax(i) = ax(i) - gn(i) * dhdx(i)
       ay(i) = ay(i) - gn(i) * dhdy(i)
@@ -78,7 +79,7 @@ contains
     integer(ip) :: i
     real(dp) :: g1, g2
 
-    !$omp parallel do schedule(static) private(g1, g2)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(g1, g2)
     do i = 1, n
       g1 = kx(i) * (dhdx(i) * ex(i) + dhdy(i) * ey(i))
       g2 = ky(i) * (-dhdx(i) * ey(i) + dhdy(i) * ex(i))
@@ -95,7 +96,7 @@ contains
     real(dp), intent(inout) :: u(n), v(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       u(i) = u(i) + dt * ax(i)
       v(i) = v(i) + dt * ay(i)
@@ -110,7 +111,7 @@ contains
     real(dp), intent(inout) :: x(n), y(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static)
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
       x(i) = x(i) + 0.5_dp * dt * (u(i) + u_old(i))
       y(i) = y(i) + 0.5_dp * dt * (v(i) + v_old(i))

@@ -5,6 +5,7 @@
 !> mouth (s >= s_end) the flow is free.
 module periodic
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   implicit none
   private
   public :: periodic_sources, fill_periodic_copies, periodic_wrap
@@ -42,7 +43,7 @@ contains
     real(dp), intent(inout) :: x(n + ncopy), y(n + ncopy), vol(n + ncopy), u(n + ncopy), v(n + ncopy)
     integer(ip) :: k, i
 
-    !$omp parallel do schedule(static) private(i)
+    !$omp parallel do schedule(static) if(ncopy >= min_pointwise) private(i)
     do k = 1, ncopy
       i = abs(src(k))
       x(n + k) = x(i)

@@ -2,6 +2,7 @@
 !> dt = min(cfl l / max_signal_speed, viscous limit, 1.1 dt_prev, dt_max).
 module timestep
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
   implicit none
   private
@@ -18,7 +19,7 @@ contains
     real(dp) :: k
 
     c = 0.0_dp
-    !$omp parallel do schedule(static) private(k) reduction(max:c)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k) reduction(max:c)
     do i = 1, n
       k = max(kx(i), ky(i), 1.0_dp)
       c = max(c, sqrt(u(i) * u(i) + v(i) * v(i)) + sqrt(max(k * gn(i) * h(i), 0.0_dp)))
@@ -33,7 +34,7 @@ contains
     integer(ip) :: bad, i
 
     bad = 0
-    !$omp parallel do schedule(static) reduction(+:bad)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) reduction(+:bad)
     do i = 1, n
       if (.not. ieee_is_finite(a(i))) bad = bad + 1
     end do

@@ -11,6 +11,7 @@
 !> monotone (the drag can only slow a particle); inv_xi = 0 switches it off.
 module voellmy
   use dasph_kinds, only: dp, ip
+  use parallel_thresholds, only: min_pointwise
   implicit none
   private
   public :: voellmy_friction
@@ -25,7 +26,7 @@ contains
     integer(ip) :: i
     real(dp) :: speed, w, a, scale
 
-    !$omp parallel do schedule(static) private(speed, w, a, scale)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(speed, w, a, scale)
     do i = 1, n
       speed = sqrt(u(i) * u(i) + v(i) * v(i))
       w = speed - dt * gn(i) * tan_phi(i)

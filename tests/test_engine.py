@@ -13,8 +13,8 @@ from dasph.solver import Simulation
 INPUTS = Path(__file__).resolve().parents[1] / "inputs"
 
 
-def run_ritter(threads, t=1.0, **changes):
-    sets = [f"numerics.threads={threads}", "release.n_particles=800"]
+def run_ritter(threads, t=1.0, n=800):
+    sets = [f"numerics.threads={threads}", f"release.n_particles={n}"]
     sc = load_scene(INPUTS / "ritter.nml", sets)
     engine.set_threads(threads)
     sim = Simulation(sc)
@@ -49,8 +49,10 @@ def test_buffers_are_updated_in_place():
 
 
 def test_one_and_two_threads_give_bit_identical_results():
-    a = run_ritter(1)
-    b = run_ritter(2)
+    """Large enough (24000 particles) that every loop runs threaded (parallel.f90 thresholds)."""
+    a = run_ritter(1, t=0.05, n=24000)
+    b = run_ritter(2, t=0.05, n=24000)
+    assert a.steps > 20
     engine.set_threads(0)
     assert a.steps == b.steps
     for name in ("x", "u", "h", "vol"):

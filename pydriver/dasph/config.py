@@ -62,6 +62,9 @@ SCHEMA: dict[str, list[Key]] = {
         _k("t_end", "float", 4.0, "s", "simulated time after release (after the gate opens, where there is a gate)",
            positive=True),
         _k("g", "float", 9.81, "m/s^2", "gravitational acceleration", positive=True),
+        _k("rest_speed", "float", 0.0, "m/s",
+           "the run ends early, after release, once every fluid particle is slower than this (0: run to t_end)",
+           minimum=0.0),
         _k("analytic", "str", "none", "-",
            "analytic reference compared at every snapshot: 'ritter' | 'mangeney' | 'none'",
            choices=("none", "ritter", "mangeney")),
@@ -150,12 +153,36 @@ SCHEMA: dict[str, list[Key]] = {
         _k("sensor_y", "floats", NONE, "m", "depth sensors: cross-slope positions (dims = 2; default 0)"),
         _k("sensor_every", "float", 0.01, "s", "interval of the sensor record", positive=True),
     ],
+    "monitor": [
+        _k("every", "float", 0.05, "s", "interval of the monitored diagnostics (monitor.csv)", positive=True),
+        _k("froude_s_min", "float", NONE, "m",
+           "monitoring region for the Froude number, upstream end (default: channel_end - 5 m)"),
+        _k("froude_s_max", "float", NONE, "m", "monitoring region, downstream end (default: channel_end)"),
+        _k("spread_cutoff", "float", 2.0, "m", "spreading angles count particles this far past the mouth",
+           minimum=0.0),
+        _k("barrier_lines", "floats", NONE, "m", "barrier lines across the slope, distance downstream of the mouth",
+           minimum=0.0),
+        _k("barrier_strip", "float", 1.0, "m", "width along s of the strip averaged at a barrier line",
+           positive=True),
+        _k("alpha", "float", NONE, "-", "impact coefficient in F/L = alpha rho h U^2 (default: 1 fluids, 1.5 voellmy)",
+           positive=True),
+        _k("free_field", "bool", False, "-",
+           "also run the scene as free field (quasi-2-D, channelised all the way) and compare impact forces"),
+        _k("animation", "bool", False, "-", "write a plan-view animation (GIF) of the run"),
+        _k("frame_every", "float", 0.25, "s", "interval of the animation frames", positive=True),
+        _k("contour_interval", "float", 0.02, "m", "deposit map contour interval", positive=True),
+        _k("grid_spacing", "float", 0.1, "m", "spacing of the deposit grid", positive=True),
+    ],
     "observations": [
         _k("front_t", "floats", NONE, "s", "times of observed front positions (reported next to the model's)",
            minimum=0.0),
         _k("front", "floats", NONE, "m", "observed front position past the channel mouth at front_t"),
         _k("spread_t", "floats", NONE, "s", "times of observed lateral spreads", minimum=0.0),
         _k("spread", "floats", NONE, "m", "observed lateral spread beyond each channel side at spread_t"),
+        _k("arrival_s", "floats", NONE, "m", "gauge positions of observed front arrivals (along s)"),
+        _k("arrival_t", "floats", NONE, "s", "observed front arrival times at arrival_s"),
+        _k("peak_depth", "floats", NONE, "m", "observed peak flow depths at arrival_s"),
+        _k("mouth_t", "float", NONE, "s", "observed arrival of the front at the channel mouth"),
         _k("source", "str", "", "-", "where the observations come from"),
     ],
 }
@@ -185,6 +212,7 @@ class Scene:
     boundaries: Any
     numerics: Any
     output: Any
+    monitor: Any
     observations: Any
     path: Path = Path("<memory>")
 
@@ -429,10 +457,21 @@ def validate(sc: Scene) -> Scene:
             raise InputError(p, "scene", "handover", "needs periodic_sides = .true. (the channel of the 1-D phase)")
         if t.channel_end >= 1e29:
             raise InputError(p, "topography", "channel_end", "must be set for handover (the hand-over point)")
+    mo = sc.monitor
+    if mo.barrier_lines is not None and t.channel_end >= 1e29:
+        raise InputError(p, "monitor", "barrier_lines", "need a channel mouth (&topography channel_end)")
+    if mo.barrier_lines is not None:
+        end = t.s_start + sum(t.seg_length)
+        far = [d for d in mo.barrier_lines if t.channel_end + d > end]
+        if far:
+            raise InputError(p, "monitor", "barrier_lines", f"{far} lie beyond the end of the bed (s = {end:g} m)")
+    if mo.free_field and (dims != 2 or mo.barrier_lines is None):
+        raise InputError(p, "monitor", "free_field", "needs dims = 2 and barrier_lines")
     if o.sensor_y is not None and (o.sensor_s is None or len(o.sensor_y) != len(o.sensor_s)):
         raise InputError(p, "output", "sensor_y", "needs one value per sensor_s")
     ob = sc.observations
-    for tk, vk in (("front_t", "front"), ("spread_t", "spread")):
+    for tk, vk in (("front_t", "front"), ("spread_t", "spread"), ("arrival_s", "arrival_t"),
+                   ("arrival_s", "peak_depth")):
         a, v = getattr(ob, tk), getattr(ob, vk)
         if (a is None) != (v is None) or (a is not None and len(a) != len(v)):
             raise InputError(p, "observations", vk, f"needs one value per {tk}")

@@ -161,6 +161,228 @@ def sensor_depths(sc, out: Path) -> Path | None:
     return path
 
 
+def _monitor(out: Path):
+    f = Path(out) / "monitor.csv"
+    if not f.exists():
+        return None
+    return np.genfromtxt(f, delimiter=",", names=True)
+
+
+def front_history(sc, out: Path) -> Path | None:
+    """Front position against time with the observed arrivals (and the differences)."""
+    m = _monitor(out)
+    if m is None:
+        return None
+    summary = json.loads((Path(out) / "summary.json").read_text())
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(m["t"], m["front"], "-", label="model front (most downstream particle)")
+    ob = sc.observations
+    if ob.arrival_s:
+        ax.plot(ob.arrival_t, ob.arrival_s, "ks", label="observed arrivals")
+    if ob.mouth_t is not None and sc.topography.channel_end < 1e29:
+        ax.plot([ob.mouth_t], [sc.topography.channel_end], "k^", label="mouth, paper (test and model)")
+    if sc.topography.channel_end < 1e29:
+        ax.axhline(sc.topography.channel_end, color="0.5", lw=0.8, ls="--")
+        ax.text(m["t"][0], sc.topography.channel_end, " channel mouth", va="bottom", fontsize=8)
+    rows = []
+    for g in summary.get("front_arrival", []):
+        obs = dict(zip(ob.arrival_s or [], ob.arrival_t or [])).get(g["s"])
+        if obs is None and ob.mouth_t is not None and abs(g["s"] - sc.topography.channel_end) < 1e-9:
+            obs = ob.mouth_t
+        if obs is not None and g["t_arrival"] is not None:
+            rows.append(f"{g['s']:g} m: {g['t_arrival']:.2f} s vs {obs:g} s ({g['t_arrival'] - obs:+.2f})")
+    if rows:
+        ax.text(0.98, 0.04, "arrival, model vs observed:\n" + "\n".join(rows), transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=8, bbox=dict(fc="w", ec="0.7"))
+    ax.set_xlabel("time after the gate opens (s)")
+    ax.set_ylabel("front position s (m)")
+    ax.set_title(sc.scene.title + ": front position")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    path = Path(out) / "front_position.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def gauge_depths(sc, out: Path) -> Path | None:
+    """Depth at the gauges against time, with the observed peak depths."""
+    f = Path(out) / "sensors.csv"
+    ob = sc.observations
+    if not f.exists() or not ob.peak_depth:
+        return None
+    data = np.genfromtxt(f, delimiter=",", names=True)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    colors = plt.cm.tab10(np.arange(len(data.dtype.names) - 1))
+    peaks = dict(zip(ob.arrival_s, ob.peak_depth))
+    for name, c, s in zip(data.dtype.names[1:], colors, sc.output.sensor_s):
+        ax.plot(data["t"], data[name], color=c, label=f"model, {s:g} m (peak {np.nanmax(data[name]):.2f} m)")
+        if s in peaks:
+            ax.axhline(peaks[s], color=c, ls="--", lw=0.8)
+            ax.text(data["t"][-1], peaks[s], f" observed peak {peaks[s]:g} m", color=c, va="bottom",
+                    ha="right", fontsize=8)
+    ax.set_xlabel("time after the gate opens (s)")
+    ax.set_ylabel("flow depth (m)")
+    ax.set_title(sc.scene.title + ": depth at the gauges")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(out) / "gauge_depths.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
+    """Plan-view deposit depth with contours every contour_interval (the paper's Fig. 13a),
+    flume, transition and pad outlines drawn; returns the path and the deposit summary."""
+    from . import diagnostics, engine
+    if sim is None or sim.dims != 2 or sc.topography.channel_end >= 1e29:
+        return None
+    t = sc.topography
+    p, nf = sim.p, sim.p.n_fluid
+    s, y = p.x[:nf], p.y[:nf]
+    gs = sc.monitor.grid_spacing
+    hs = sim.kernel.hs
+    s0 = max(s.min() - hs, t.channel_end - 10.0)
+    S, Y = np.meshgrid(np.arange(s0, s.max() + hs, gs), np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
+    H = sim.depth_at(S, Y)
+    info = diagnostics.deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width, sc.monitor.contour_interval)
+    info["grid_spacing"] = gs
+    fig, ax = plt.subplots(figsize=(10, 5.5))
+    top = max(float(H.max()), 2 * sc.monitor.contour_interval)
+    levels = np.arange(sc.monitor.contour_interval, top + 1e-9, sc.monitor.contour_interval)
+    cf = ax.contourf(S, Y, H, levels=np.concatenate([levels, [top * 1.001]]), cmap="YlOrBr")
+    ax.contour(S, Y, H, levels=levels, colors="k", linewidths=0.3)
+    fig.colorbar(cf, ax=ax, label=f"deposit depth (m), contours every {sc.monitor.contour_interval:g} m")
+    w = 0.5 * t.channel_width
+    ax.plot([s0, t.channel_end, t.channel_end], [w, w, 0.5 * t.basin_width], "k-", lw=1)
+    ax.plot([s0, t.channel_end, t.channel_end], [-w, -w, -0.5 * t.basin_width], "k-", lw=1)
+    bed = sim.bed
+    for k, (sj, a) in enumerate(zip(bed.joints, bed.half)):
+        if a > 0 and s0 < sj + a:
+            ax.axvspan(sj - a, sj + a, color="0.85", zorder=0)
+    if bed.half.any():
+        ax.plot([], [], color="0.85", lw=6, label="curved transition")
+    ax.set_xlim(s0, S.max())
+    ax.set_aspect("equal")
+    ax.set_xlabel("s (m, along the bed; mouth at %.2f m)" % t.channel_end)
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{sc.scene.title}: deposit at t = {sim.t:.1f} s; length {info['length']:.1f} m, width "
+                 f"{info['width']:.1f} m, max depth {info['max_depth']:.2f} m, "
+                 f"{100 * info['share_beside_mouth']:.1f} % of the volume beside the mouth", fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    path = Path(out) / "deposit_map.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path, info
+
+
+def flow_diagnostics(sc, out: Path) -> Path | None:
+    """Froude number in the monitoring region (front to tail), spreading angle, lateral
+    force split and mean k_y with its bounds over time (the paper's Figs. 14, 15a, 17)."""
+    m = _monitor(out)
+    if m is None:
+        return None
+    names = m.dtype.names
+    panels = [n for n in ("Fr", "spreading_angle", "Fy_pressure", "ky") if n in names]
+    if not panels:
+        return None
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels)), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], panels):
+        if name == "Fr":
+            ax.plot(m["t"], m["Fr"], ".-", ms=3)
+            ax.set_ylabel("Fr in the\nmonitoring region")
+        elif name == "spreading_angle":
+            ax.plot(m["t"], m["spreading_angle"])
+            ax.set_ylabel("spreading\nangle (deg)")
+        elif name == "Fy_pressure":
+            for k in ("Fy_pressure", "Fy_friction", "Fy_turbulence"):
+                ax.plot(m["t"], m[k] / 1000.0, label=k[3:])
+            ax.set_ylabel("lateral force\nper side (kN)")
+            ax.legend(fontsize=8)
+        else:
+            ax.plot(m["t"], m["ky"], label="mean k_y")
+            ax.fill_between(m["t"], m["ky_act"], m["ky_pass"], alpha=0.25, label="mean bounds")
+            ax.set_ylabel("k_y past\nthe mouth")
+            ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time after the gate opens (s)")
+    axes[0, 0].set_title(sc.scene.title + ": flow diagnostics")
+    fig.tight_layout()
+    path = Path(out) / "flow_diagnostics.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def impact_force_ratio(sc, out: Path) -> Path | None:
+    """3-D over free-field maximum impact force per width against distance from the mouth (Fig. 18)."""
+    f = Path(out) / "impact_force.csv"
+    if not f.exists():
+        return None
+    d = np.genfromtxt(f, delimiter=",", names=True)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    a1.plot(d["distance_m"], d["F_per_width_3d_N_per_m"] / 1000, "o-", label="with spreading (quasi-3-D)")
+    a1.plot(d["distance_m"], d["F_per_width_free_field_N_per_m"] / 1000, "s-", label="free field (quasi-2-D)")
+    a1.set_xlabel("barrier distance downstream of the mouth (m)")
+    a1.set_ylabel("max impact force per width (kN/m)")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    a2.plot(d["distance_m"], d["ratio"], "o-")
+    a2.axhline(0.5, color="0.5", ls="--", lw=0.8)
+    a2.set_xlabel("barrier distance downstream of the mouth (m)")
+    a2.set_ylabel("F/L (3-D) / F/L (free field)")
+    a2.set_ylim(0, max(1.05, float(np.nanmax(d["ratio"])) * 1.05))
+    a2.grid(alpha=0.3)
+    fig.suptitle(sc.scene.title + f": barrier impact force, alpha rho h U^2", fontsize=9)
+    fig.tight_layout()
+    path = Path(out) / "impact_force_ratio.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def animation(sc, out: Path, frames) -> Path | None:
+    """Plan-view animation (GIF, Pillow writer) from gate opening to the end, coloured by depth."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    if not frames:
+        return None
+    t = sc.topography
+    fig, ax = plt.subplots(figsize=(9, 4))
+    hmax = max(float(f[3].max()) for f in frames)
+    smin = min(float(f[1].min()) for f in frames)
+    smax = max(float(f[1].max()) for f in frames)
+    sc0 = ax.scatter([], [], c=[], s=2, cmap="viridis", vmin=0, vmax=hmax)
+    if t.channel_end < 1e29:
+        w = 0.5 * t.channel_width
+        ax.plot([smin, t.channel_end, t.channel_end], [w, w, 0.5 * t.basin_width], "k-", lw=0.8)
+        ax.plot([smin, t.channel_end, t.channel_end], [-w, -w, -0.5 * t.basin_width], "k-", lw=0.8)
+    ax.set_xlim(smin - 1, smax + 1)
+    ax.set_ylim(-0.5 * t.basin_width, 0.5 * t.basin_width)
+    ax.set_xlabel("s (m)")
+    ax.set_ylabel("y (m)")
+    fig.colorbar(sc0, ax=ax, label="depth (m)")
+    title = ax.set_title("")
+
+    def draw(k):
+        tt, s, y, h = frames[k]
+        sc0.set_offsets(np.column_stack([s, y]))
+        sc0.set_array(h)
+        title.set_text(f"{sc.scene.title}: t = {tt:.2f} s")
+        return sc0, title
+
+    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    path = Path(out) / "animation.gif"
+    tmp = Path(out) / ".animation.tmp.gif"
+    anim.save(tmp, writer=PillowWriter(fps=8))
+    tmp.replace(path)
+    plt.close(fig)
+    return path
+
+
 def scene_plots(sc, out: Path, sim=None) -> list[Path]:
     """The plots a scene calls for."""
     from .runner import analytic_reference
@@ -169,7 +391,16 @@ def scene_plots(sc, out: Path, sim=None) -> list[Path]:
         paths.append(depth_profiles(sc, out, analytic_reference(sc)))
     else:
         paths.append(plan_views(sc, out))
-    s = sensor_depths(sc, out)
-    if s:
-        paths.append(s)
+    for fn in (sensor_depths, front_history, gauge_depths, flow_diagnostics, impact_force_ratio):
+        p = fn(sc, out)
+        if p:
+            paths.append(p)
+    dep = deposit_map(sc, out, sim)
+    if dep:
+        paths.append(dep[0])
+        summary_path = Path(out) / "summary.json"
+        summary = json.loads(summary_path.read_text())
+        summary["deposit"] = dep[1]
+        from .output import write_json
+        write_json(summary_path, summary)
     return paths

@@ -11,7 +11,8 @@ import numpy as np
 from . import engine
 from .analytic import DamBreak, error_norm
 from .config import Scene, write_namelist
-from .output import check_writable, snapshot_arrays, write_json, write_npz
+from .monitor import Monitor
+from .output import atomic_write_text, check_writable, snapshot_arrays, write_json, write_npz
 from .progress import Progress
 from .solver import Simulation, StepFailure
 
@@ -139,15 +140,22 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         f"l0 = {sim.kernel.hs:.4g} m, dims = {sim.dims}")
     log(f"dasph: active terms: {', '.join(sim.active)}")
     v0 = sim.p.fluid_volume()
+    if sim.dims == 1 and sc.scene.dims == 2:  # a hand-over run: volume per width until then
+        v0 *= sc.release.y_max - sc.release.y_min
     ref = analytic_reference(sc)
     times = snapshot_times(sc)
     bar = Progress(sim.t, sc.scene.t_end, enabled=progress)
     sensors = Sensors(sc)
+    monitor = Monitor(sc)
 
     def tick(s):
         bar.update(s.t, s.steps, s.p.n_fluid)
         if s.gate_open:
             sensors.record(s)
+            monitor.step(s)
+
+    rest = sc.scene.rest_speed
+    stop = (lambda s: monitor.at_rest(s, rest)) if rest > 0 else None
 
     status, failure = "finished", None
     errors, extents = [], []
@@ -157,12 +165,16 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
             settle_duration = _settle(sim, tick)
             log(f"dasph: gate opened after {settle_duration:.3g} s of settling")
         sensors.record(sim)
+        monitor.step(sim)
         for k, t_snap in enumerate(times):
-            sim.run_until(t_snap, tick)
+            sim.run_until(t_snap, tick, stop_when=stop)
             write_npz(out / "snapshots" / f"{k:04d}.npz", **snapshot_arrays(sim))
             extents.append(extent(sim))
             if ref is not None and sim.t > 0:
                 errors.append({"t": sim.t, "E": dam_break_error(sim, ref)})
+            if sim.t < t_snap - 1e-9:  # stopped at rest
+                log(f"dasph: the flow came to rest at t = {sim.t:.3f} s")
+                break
     except StepFailure as exc:
         status, failure = "failed", str(exc)
         write_npz(out / "failure.npz", t=np.float64(exc.t),
@@ -172,6 +184,8 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
     wall = time.perf_counter() - wall0
     if sensors:
         sensors.write(out / "sensors.csv")
+    if monitor.rows:
+        atomic_write_text(out / "monitor.csv", monitor.csv_text())
 
     v1 = sim.p.fluid_volume()
     summary = {
@@ -193,6 +207,22 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
     if ref is not None:
         summary["analytic"] = sc.scene.analytic
         summary["error_E"] = errors
+    summary["came_to_rest"] = bool(rest > 0 and sim.t < sc.scene.t_end - 1e-9 and status == "finished")
+    summary.update(monitor.froude_summary())
+    gauges = [{"s": float(g), "t_arrival": None if np.isnan(a) else float(a)}
+              for g, a in zip(monitor.gauges, monitor.arrivals)]
+    if gauges:
+        summary["front_arrival"] = gauges
+        if sc.topography.channel_end < 1e29:
+            summary["mouth_arrival_s"] = gauges[-1]["t_arrival"]
+    if len(monitor.lines):
+        summary["impact_force"] = monitor.impact_table()
+        summary["alpha"] = monitor.alpha
+    angles = [r["spreading_angle"] for r in monitor.rows if "spreading_angle" in r]
+    if angles:
+        summary["spreading_angle_max_deg"] = max(angles)
+    if sc.topography.channel_end < 1e29:
+        summary["runout_s"] = extents[-1]["front_s"] if extents else None
     table = observation_table(sc, extents)
     if table:
         summary["observations"] = table
@@ -208,8 +238,48 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
             d = "-" if r["difference"] is None else f"{r['difference']:+.3f}"
             log(f"dasph:   {r['t']:5.2f}  {r['quantity']:18s}  {r['observed']:12.3f}  {m:>9s}  {d:>14s}")
 
+    if sc.monitor.free_field and status == "finished":
+        free = run_scene(free_field_scene(sc), out / "free_field", progress=progress, log=log, plots=False)
+        ratio = impact_ratio(summary["impact_force"], free.summary.get("impact_force", []))
+        summary["impact_force_ratio"] = ratio
+        atomic_write_text(out / "impact_force.csv", "distance_m,F_per_width_3d_N_per_m,F_per_width_free_field_N_per_m,"
+                          "ratio\n" + "".join(f"{r['distance']:g},{r['F3d']:.6g},{r['Ffree']:.6g},{r['ratio']:.6g}\n"
+                                               for r in ratio))
+        write_json(out / "summary.json", summary)
+        for r in ratio:
+            log(f"dasph:   barrier {r['distance']:5.1f} m past the mouth: F/L 3-D {r['F3d']:10.4g} N/m, "
+                f"free field {r['Ffree']:10.4g} N/m, ratio {r['ratio']:.3f}")
+    if monitor.frames:
+        from . import plots as plotmod
+        path = plotmod.animation(sc, out, monitor.frames)
+        if path:
+            log(f"dasph: wrote {path}")
+
     if (sc.output.plots if plots is None else plots):
         from . import plots as plotmod
         for path in plotmod.scene_plots(sc, out, sim):
             log(f"dasph: wrote {path}")
     return RunResult(out, summary)
+
+
+def free_field_scene(sc: Scene) -> Scene:
+    """The same scene channelised all the way: quasi-2-D, no hand-over, no spreading."""
+    import dataclasses
+    B1 = sc.numerics.B_channel if sc.scene.handover else sc.numerics.B
+    return dataclasses.replace(
+        sc,
+        scene=dataclasses.replace(sc.scene, dims=1, handover=False, title=sc.scene.title + " (free field)"),
+        boundaries=dataclasses.replace(sc.boundaries, periodic_sides=False),
+        numerics=dataclasses.replace(sc.numerics, B=B1),
+        monitor=dataclasses.replace(sc.monitor, free_field=False, animation=False),
+        output=dataclasses.replace(sc.output, sensor_y=None))
+
+
+def impact_ratio(three_d: list[dict], free: list[dict]) -> list[dict]:
+    """Maximum impact force per width with spreading over the free-field value, per barrier line."""
+    out = []
+    for a, b in zip(three_d, free):
+        f3, ff = a["F_per_width_max"], b["F_per_width_max"]
+        out.append({"distance": a["distance"], "F3d": f3, "Ffree": ff,
+                    "ratio": f3 / ff if ff > 0 else float("nan")})
+    return out

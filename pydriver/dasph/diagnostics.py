@@ -1,0 +1,115 @@
+"""Flow diagnostics of PHYSICS.md s. 9, as pure functions of particle arrays.
+
+Each function takes the arrays of the fluid particles only and a boolean mask or
+region; none keeps state, so each is tested against hand-computed values on small
+synthetic particle sets.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def froude(speed, h, cos_t, g=9.81) -> float:
+    """Fr = mean(|U|) / sqrt(mean(g h cos(theta))) over the given particles (eq. 45);
+    NaN if there are none."""
+    speed = np.asarray(speed, float)
+    if speed.size == 0:
+        return math.nan
+    c2 = float(np.mean(g * np.asarray(h) * np.asarray(cos_t)))
+    return float(speed.mean() / math.sqrt(c2)) if c2 > 0 else math.nan
+
+
+def impact_force_per_width(s, u, h, s_line, strip, rho, alpha) -> float:
+    """F/L = alpha rho mean(h) mean(U_n^2) over the particles in the strip
+    |s - s_line| < strip/2 (eqs. 3, 48-49; means, not the printed sums).  U_n is the
+    velocity normal to a barrier across the slope, u along s; only particles moving
+    toward the barrier (u > 0) load it.  0 when the strip is empty."""
+    s, u, h = (np.asarray(a, float) for a in (s, u, h))
+    inside = np.abs(s - s_line) < 0.5 * strip
+    if not inside.any():
+        return 0.0
+    un = np.maximum(u[inside], 0.0)
+    return float(alpha * rho * h[inside].mean() * np.mean(un * un))
+
+
+def spreading_angle(s, y, mouth, half_width, cutoff) -> float:
+    """Largest lateral angle (deg) of the particles more than `cutoff` downstream of the
+    mouth, measured from the edge of the channel mouth on each side: atan((|y| - w/2)/(s - mouth)).
+    0 if no particle is beyond the cut-off or none has left the channel's width."""
+    s, y = np.asarray(s, float), np.asarray(y, float)
+    past = s > mouth + cutoff
+    if not past.any():
+        return 0.0
+    lateral = np.abs(y[past]) - half_width
+    return float(max(0.0, np.degrees(np.arctan2(lateral, s[past] - mouth)).max()))
+
+
+def lateral_force_split(y, fy_pressure, fy_friction, fy_turbulence) -> dict:
+    """Lateral force split per side of the mouth (eq. 46): the sums of each force's
+    y-component over the particles on each side, averaged over both sides with the sign
+    of the y < 0 side flipped, so that a positive value pushes outward."""
+    y = np.asarray(y, float)
+    left, right = y > 0, y < 0
+    out = {}
+    for name, f in (("pressure", fy_pressure), ("friction", fy_friction), ("turbulence", fy_turbulence)):
+        f = np.asarray(f, float)
+        out[name] = float(0.5 * (f[left].sum() - f[right].sum()))
+    return out
+
+
+def lateral_forces(sim, mask) -> dict:
+    """Per-particle y-forces (N) of pressure gradient, basal friction and turbulence of the
+    fluid particles in mask, from the solver's current state, split per side (eq. 46)."""
+    from . import engine
+    from .terms import BasalFriction, PressureGradient
+    p, nf = sim.p, sim.p.n_fluid
+    rho = sim.sc.material.rho
+    pg = next(t for t in sim.terms if isinstance(t, PressureGradient))
+    ax, ay = np.zeros(nf), np.zeros(nf)
+    if hasattr(pg, "grad"):
+        engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
+                                        pg.dhdx, pg.dhdy, ax, ay, n=nf)
+    else:
+        engine._core.add_hydrostatic_pressure(sim.gn, pg.dhdx, pg.dhdy, ax, ay, n=nf)
+    mass = rho * p.vol[:nf]
+    speed = np.hypot(p.u[:nf], p.v[:nf])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dir_y = np.where(speed > 0, p.v[:nf] / speed, 0.0)
+    fric = next((t for t in sim.terms if isinstance(t, BasalFriction)), None)
+    if fric is not None:
+        engine._core.zone_value(p.x[:nf], len(fric.tan_zone), fric.edges, fric.tan_zone, fric.tan_phi, n=nf)
+        f_fric = -mass * sim.gn * fric.tan_phi * dir_y
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f_turb = -mass * sim.g * fric.inv_xi * speed ** 2 / np.maximum(p.h[:nf], 1e-12) * dir_y
+    else:
+        f_fric = f_turb = np.zeros(nf)
+    return lateral_force_split(p.y[:nf][mask], (mass * ay)[mask], f_fric[mask], f_turb[mask])
+
+
+def mean_lateral_earth_pressure(ky, ky_act, ky_pass) -> dict:
+    """Mean k_y with the means of its instantaneous bounds (eq. 47)."""
+    if len(ky) == 0:
+        return {"ky": math.nan, "ky_act": math.nan, "ky_pass": math.nan}
+    return {"ky": float(np.mean(ky)), "ky_act": float(np.mean(ky_act)), "ky_pass": float(np.mean(ky_pass))}
+
+
+def deposit_summary(S, Y, H, mouth, half_width, threshold=0.02, cell_area=None) -> dict:
+    """Length, width and maximum depth of the deposit on a plan grid (depth H at nodes
+    S, Y), where it is deeper than threshold, and the share of its volume beside the
+    mouth: outside the channel's width and less than one channel width downstream of
+    the mouth line."""
+    H = np.asarray(H, float)
+    dep = H > threshold
+    if cell_area is None:
+        cell_area = (S[0, 1] - S[0, 0]) * (Y[1, 0] - Y[0, 0])
+    total = float(H.sum() * cell_area)
+    beside = (np.abs(Y) > half_width) & (S < mouth + 2 * half_width)
+    if not dep.any():
+        return {"length": 0.0, "width": 0.0, "max_depth": float(H.max()), "volume": total,
+                "share_beside_mouth": 0.0}
+    return {"length": float(S[dep].max() - S[dep].min()), "width": float(Y[dep].max() - Y[dep].min()),
+            "s_min": float(S[dep].min()), "s_max": float(S[dep].max()),
+            "max_depth": float(H.max()), "s_of_max_depth": float(S.flat[np.argmax(H)]),
+            "volume": total, "share_beside_mouth": float(H[beside].sum() * cell_area / total) if total else 0.0}

@@ -1,0 +1,111 @@
+"""What a run records while it goes: front history, Froude number in the monitoring
+region, spreading angle, lateral forces and k_y, impact force at barrier lines
+(its maximum over time), and animation frames.  The formulas are in
+:mod:`dasph.diagnostics`; this module only decides when and on which particles."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import diagnostics as dg
+from .terms import EarthPressure
+
+
+class Monitor:
+    def __init__(self, sc):
+        self.sc = sc
+        mo, t = sc.monitor, sc.topography
+        self.every = mo.every
+        self.mouth = t.channel_end
+        self.half = 0.5 * t.channel_width
+        has_mouth = self.mouth < 1e29
+        self.fr_lo = mo.froude_s_min if mo.froude_s_min is not None else (self.mouth - 5.0 if has_mouth else None)
+        self.fr_hi = mo.froude_s_max if mo.froude_s_max is not None else (self.mouth if has_mouth else None)
+        self.lines = np.asarray(mo.barrier_lines or [], float)
+        self.strip = mo.barrier_strip
+        self.alpha = mo.alpha if mo.alpha is not None else (1.5 if sc.material.rheology == "voellmy" else 1.0)
+        self.rho = sc.material.rho
+        self.impact_max = np.zeros(len(self.lines))
+        self.impact_time = np.full(len(self.lines), math.nan)
+        self.gauges = np.asarray(sc.observations.arrival_s or [], float)
+        if has_mouth:
+            self.gauges = np.append(self.gauges, self.mouth)
+        self.arrivals = np.full(len(self.gauges), math.nan)
+        self.rows = []
+        self.frames = []
+        self.frame_every = mo.frame_every if mo.animation else None
+        self.next_t = 0.0
+        self.next_frame = 0.0
+        self.peak_speed = 0.0
+
+    # every step: cheap things whose maximum or first time matters
+    def step(self, sim):
+        p, nf = sim.p, sim.p.n_fluid
+        s = p.x[:nf]
+        front = float(s.max())
+        new = np.isnan(self.arrivals) & (front >= self.gauges)
+        self.arrivals[new] = sim.t
+        if len(self.lines):
+            for k, d in enumerate(self.lines):
+                f = dg.impact_force_per_width(s, p.u[:nf], p.h[:nf], self.mouth + d, self.strip, self.rho, self.alpha)
+                if f > self.impact_max[k]:
+                    self.impact_max[k], self.impact_time[k] = f, sim.t
+        self.peak_speed = max(self.peak_speed, float(np.sqrt(p.u[:nf] ** 2 + p.v[:nf] ** 2).max()))
+        if sim.t >= self.next_t - 1e-12:
+            self.record(sim)
+            self.next_t += self.every * max(1, int((sim.t - self.next_t) / self.every) + 1)
+        if self.frame_every and sim.t >= self.next_frame - 1e-12:
+            self.frames.append((sim.t, s.copy(), p.y[:nf].copy(), p.h[:nf].copy()))
+            self.next_frame += self.frame_every
+
+    def record(self, sim):
+        p, nf = sim.p, sim.p.n_fluid
+        s, y = p.x[:nf], p.y[:nf]
+        speed = np.hypot(p.u[:nf], p.v[:nf])
+        row = {"t": sim.t, "dims": sim.dims, "front": float(s.max()),
+               "kinetic_energy": sim.kinetic_energy(), "max_speed": float(speed.max())}
+        if self.fr_lo is not None:
+            inside = (s >= self.fr_lo) & (s <= self.fr_hi)
+            row["Fr"] = dg.froude(speed[inside], p.h[:nf][inside], sim.cos_t[inside], sim.g)
+            row["n_in_region"] = int(inside.sum())
+        if sim.dims == 2 and self.mouth < 1e29:
+            row["spreading_angle"] = dg.spreading_angle(s, y, self.mouth, self.half, self.sc.monitor.spread_cutoff)
+            past = s > self.mouth
+            if past.any():
+                forces = dg.lateral_forces(sim, past)
+                row.update({f"Fy_{k}": v for k, v in forces.items()})
+                ep = next((t for t in sim.terms if isinstance(t, EarthPressure)), None)
+                if ep is not None:
+                    _, _, ky_a, ky_p = ep.bounds(sim)
+                    row.update(dg.mean_lateral_earth_pressure(p.ky[:nf][past], ky_a[past], ky_p[past]))
+        self.rows.append(row)
+
+    def at_rest(self, sim, rest_speed) -> bool:
+        """Every particle slower than rest_speed, after the flow has been moving."""
+        if rest_speed <= 0 or self.peak_speed < 10 * rest_speed:
+            return False
+        nf = sim.p.n_fluid
+        return float(np.sqrt(sim.p.u[:nf] ** 2 + sim.p.v[:nf] ** 2).max()) < rest_speed
+
+    # -- results ---------------------------------------------------------------------------------
+    def froude_summary(self) -> dict:
+        rows = [r for r in self.rows if r.get("n_in_region", 0) > 0 and not math.isnan(r.get("Fr", math.nan))]
+        if not rows:
+            return {}
+        fr = np.array([r["Fr"] for r in rows])
+        return {"Fr_front": float(fr[0]), "Fr_mean": float(fr.mean()), "Fr_max": float(fr.max()),
+                "Fr_region_entry_s": rows[0]["t"]}
+
+    def csv_text(self) -> str:
+        keys = []
+        for r in self.rows:
+            keys += [k for k in r if k not in keys]
+        lines = [",".join(keys)]
+        for r in self.rows:
+            lines.append(",".join("" if r.get(k) is None else f"{r.get(k, math.nan):.9g}" for k in keys))
+        return "\n".join(lines) + "\n"
+
+    def impact_table(self) -> list[dict]:
+        return [{"distance": float(d), "F_per_width_max": float(f), "t_of_max": float(t)}
+                for d, f, t in zip(self.lines, self.impact_max, self.impact_time)]
