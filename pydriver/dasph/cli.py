@@ -8,6 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from . import sweep
 from .config import InputError, load_scene
 
 
@@ -24,6 +25,7 @@ def _parser():
     chk = sub.add_parser("check", help="validate a scene without running it")
     chk.add_argument("scene")
     chk.add_argument("--set", action="append", default=[], metavar="GROUP.KEY=VALUE")
+    sweep.add_commands(sub)  # sweep, report: they set args.handler
     return ap
 
 
@@ -35,6 +37,8 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     warnings.showwarning = _warn
     try:
+        if getattr(args, "handler", None) is not None:
+            return args.handler(args)
         sc = load_scene(args.scene, args.set)
         if args.command == "check":
             from .solver import Simulation
