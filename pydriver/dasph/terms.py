@@ -85,6 +85,12 @@ class EarthPressure(PressureGradient):
         p = sim.p
         nf = p.n_fluid
         dudx, dudy, dvdx, dvdy = self.grad
+        if not sim.gate_open:
+            # the mass settling behind the closed gate is at rest, where k = 1 (PHYSICS.md s. 6);
+            # k evolves from the release on
+            engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
+                                            self.dhdx, self.dhdy, sim.ax, sim.ay, n=nf)
+            return
         engine._core.earth_pressure_update(dt, self.stiffness, self.cos2_int, self.tan_b,
                                            p.ex[:nf], p.ey[:nf], dudx, dudy, dvdx, dvdy,
                                            p.kx[:nf], p.ky[:nf], n=nf)
@@ -173,8 +179,8 @@ class GhostWalls(Term):
     gradient at its face), but a continued depth field exerts no force on a particle
     that gravity drives into the wall; on a slope such particles would seep through.
     So the wall faces are also kinematic: a fluid particle that would cross a face is
-    put back on it with its velocity component into the wall removed (an inelastic
-    wall), which is how "no fluid particle may cross a wall" is guaranteed."""
+    reflected back inside with its velocity component into the wall removed (an
+    inelastic wall), which is how "no fluid particle may cross a wall" is guaranteed."""
     name = "walls"
     hooks = ("begin_step", "after_depth", "after_move")
 
@@ -191,13 +197,16 @@ class GhostWalls(Term):
         nf = p.n_fluid
         x, u = p.x[:nf], p.u[:nf]
         for s_face, side in self.present:
+            # a particle that crossed a face is reflected back inside (not stacked on the
+            # face, where coincident particles would have no mutual pressure) and loses its
+            # velocity into the wall
             if side > 0 and x.min() < s_face:      # back wall: fluid lies downslope
                 held = x < s_face
-                x[held] = s_face
+                x[held] = 2.0 * s_face - x[held]
                 np.maximum(u, 0.0, out=u, where=held)
             elif side < 0 and x.max() > s_face:    # gate: fluid lies upslope
                 held = x > s_face
-                x[held] = s_face
+                x[held] = 2.0 * s_face - x[held]
                 np.minimum(u, 0.0, out=u, where=held)
 
     def begin_step(self, sim):

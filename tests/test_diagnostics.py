@@ -1,0 +1,65 @@
+"""Diagnostics (PHYSICS.md s. 9) against values computed by hand on small particle sets."""
+import math
+
+import numpy as np
+import pytest
+
+from dasph import diagnostics as dg
+
+
+def test_froude_is_mean_speed_over_root_of_mean_g_h_cos():
+    speed = np.array([2.0, 4.0])
+    h = np.array([0.1, 0.3])
+    cos_t = np.array([1.0, 0.5])
+    # mean U = 3; mean g h cos = (0.981 + 1.4715) / 2 = 1.22625
+    assert dg.froude(speed, h, cos_t, 9.81) == pytest.approx(3.0 / math.sqrt(1.22625), rel=1e-12)
+    assert math.isnan(dg.froude([], [], []))
+
+
+def test_impact_force_uses_means_over_the_strip_and_only_oncoming_flow():
+    s = np.array([9.4, 9.8, 10.2, 10.6, 12.0])
+    u = np.array([1.0, 2.0, 4.0, -3.0, 9.0])
+    h = np.array([0.5, 0.2, 0.4, 0.3, 1.0])
+    # strip |s - 10| < 0.5 holds particles 2, 3 (9.8 and 10.2): mean h 0.3, mean u^2 (4 + 16)/2 = 10
+    f = dg.impact_force_per_width(s, u, h, 10.0, 1.0, rho=2000.0, alpha=1.5)
+    assert f == pytest.approx(1.5 * 2000 * 0.3 * 10.0, rel=1e-12)
+    # a wider strip adds particle 1 (u = 1) and particle 4, which moves away (counts as U_n = 0)
+    f2 = dg.impact_force_per_width(s, u, h, 10.0, 1.4, rho=1000.0, alpha=1.0)
+    assert f2 == pytest.approx(1000 * np.mean([0.5, 0.2, 0.4, 0.3]) * np.mean([1, 4, 16, 0]), rel=1e-12)
+    assert dg.impact_force_per_width(s, u, h, 30.0, 1.0, 1000.0, 1.0) == 0.0
+
+
+def test_spreading_angle_from_the_mouth_edges_beyond_the_cutoff():
+    mouth, half = 100.0, 1.0
+    s = np.array([101.0, 104.0, 105.0, 106.0])
+    y = np.array([5.0, 3.0, -5.0, 0.5])
+    # particle 1 is inside the 2 m cut-off; particle 3: atan(4 / 5) = 38.66 deg is the largest
+    assert dg.spreading_angle(s, y, mouth, half, 2.0) == pytest.approx(math.degrees(math.atan2(4, 5)))
+    assert dg.spreading_angle(s[:1], y[:1], mouth, half, 2.0) == 0.0
+    assert dg.spreading_angle(np.array([110.0]), np.array([0.3]), mouth, half, 2.0) == 0.0
+
+
+def test_lateral_force_split_averages_both_sides_with_outward_positive():
+    y = np.array([1.0, 2.0, -1.0, -3.0])
+    fp = np.array([10.0, 5.0, -12.0, -1.0])   # outward on both sides
+    ff = np.array([-2.0, -1.0, 4.0, 0.0])     # inward on both sides
+    ft = np.zeros(4)
+    out = dg.lateral_force_split(y, fp, ff, ft)
+    assert out["pressure"] == pytest.approx(0.5 * (15.0 + 13.0))
+    assert out["friction"] == pytest.approx(0.5 * (-3.0 - 4.0))
+    assert out["turbulence"] == 0.0
+
+
+def test_deposit_summary_extent_peak_and_share_beside_mouth():
+    gs = 0.5
+    S, Y = np.meshgrid(np.arange(0, 10 + gs / 2, gs), np.arange(-4, 4 + gs / 2, gs))
+    H = np.zeros_like(S)
+    H[(S >= 2) & (S <= 6) & (np.abs(Y) <= 1)] = 0.1     # 9 x 5 nodes in front of the mouth
+    H[(S == 2.5) & (np.abs(Y) == 2.0)] = 0.05           # two nodes beside the mouth
+    H[(S == 4.0) & (Y == 0.0)] = 0.3
+    out = dg.deposit_summary(S, Y, H, mouth=2.0, half_width=1.0, threshold=0.02)
+    assert out["length"] == pytest.approx(4.0) and out["width"] == pytest.approx(4.0)
+    assert out["max_depth"] == pytest.approx(0.3) and out["s_of_max_depth"] == pytest.approx(4.0)
+    total = (44 * 0.1 + 0.3 + 2 * 0.05) * gs * gs
+    assert out["volume"] == pytest.approx(total)
+    assert out["share_beside_mouth"] == pytest.approx(2 * 0.05 * gs * gs / total)
