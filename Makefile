@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 DEPS := meson-python meson ninja numpy scipy matplotlib f90nml pytest pillow psutil "dask[distributed]"
 
-.PHONY: setup test run bench accuracy docs clean
+.PHONY: setup test run run-full bench accuracy docs clean
 
 $(VENV)/.deps: pyproject.toml Makefile
 	@command -v gfortran >/dev/null 2>&1 || { \
@@ -29,9 +29,17 @@ setup: $(VENV)/.installed
 test: setup
 	$(PY) -m pytest -q
 
+# the main job: the USGS flume back-analysis with spreading and as free field (a few minutes),
+# then the two analytic dam breaks (seconds)
 run: setup
+	$(PY) -m dasph run inputs/usgs_flume.nml --out out/usgs_flume
 	$(PY) -m dasph run inputs/ritter.nml --out out/ritter
 	$(PY) -m dasph run inputs/mangeney.nml --out out/mangeney
+
+# the USGS run at the paper's particle counts (about 1500 in the channel phase, 20,000 after the hand-over)
+run-full: setup
+	$(PY) -m dasph run inputs/usgs_flume.nml --out out/usgs_flume_full \
+	  --set release.spacing=0.003133 --set release.spacing_y=0.1538
 
 accuracy: setup
 	$(PY) benchmarks/accuracy_cost.py
