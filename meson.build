@@ -75,6 +75,7 @@ py.install_sources(
     'pydriver/dasph/runner.py',
     'pydriver/dasph/scene.py',
     'pydriver/dasph/solver.py',
+    'pydriver/dasph/study.py',
     'pydriver/dasph/sweep.py',
     'pydriver/dasph/terms.py',
     'pydriver/dasph/topography.py',

@@ -175,6 +175,9 @@ def _parse_sweep_group(path, content):
 
 
 def _parse_vary(path, groups) -> list[Varied]:
+    """One Varied per key.  A &vary group may link several keys (key = 'a', 'b'): its
+    values then come in rows, one value per key for each entry, and the keys change
+    together (a material given by rheology, density and earth pressure, say)."""
     varied = []
     for number, content in enumerate(groups, 1):
         where = f" (&vary group {number} of {len(groups)})" if len(groups) > 1 else ""
@@ -184,15 +187,29 @@ def _parse_vary(path, groups) -> list[Varied]:
         for key in VARY_KEYS:
             if key not in content:
                 raise InputError(path, "vary", key, "is required" + where)
-        name, spec = _scene_key(path, "vary", "key", content["key"], where)
-        if any(v.name == name for v in varied):
-            raise InputError(path, "vary", "key", f"'{name}' is varied in two &vary groups{where}")
+        keys = content["key"] if isinstance(content["key"], list) else [content["key"]]
         values = content["values"]
         values = values if isinstance(values, list) else [values]
         if not values or any(v is None for v in values):
             raise InputError(path, "vary", "values", f"has an empty entry: {values!r}{where}")
-        varied.append(Varied(name, spec.kind, tuple(values), number))
+        if len(values) % len(keys):
+            raise InputError(path, "vary", "values",
+                             f"has {len(values)} values for {len(keys)} linked keys; give one value per key "
+                             f"in each row{where}")
+        for j, raw in enumerate(keys):
+            name, spec = _scene_key(path, "vary", "key", raw, where)
+            if any(v.name == name for v in varied):
+                raise InputError(path, "vary", "key", f"'{name}' is varied in two &vary groups{where}")
+            varied.append(Varied(name, spec.kind, tuple(values[j::len(keys)]), number))
     return varied
+
+
+def _axes(varied):
+    """The sweep's axes: one per &vary group, each a list of value tuples (one per key)."""
+    groups = {}
+    for v in varied:
+        groups.setdefault(v.number, []).append(v)
+    return [list(zip(*(v.values for v in members))) for members in groups.values()]
 
 
 def _parse_fixed(path, content, varied) -> list[str]:
@@ -264,7 +281,7 @@ def load_sweep(path) -> Sweep:
                                  "mode = 'zip' needs the same number in every &vary group")
         combos = list(zip(*(v.values for v in varied)))
     else:
-        combos = list(itertools.product(*(v.values for v in varied)))
+        combos = [sum(rows, ()) for rows in itertools.product(*_axes(varied))]
 
     runs, seen = [], {}
     for i, combo in enumerate(combos, 1):
@@ -731,3 +748,9 @@ def _cmd_report(args) -> int:
     for path in report(args.dir, columns):
         print(f"dasph: wrote {path}")
     return 0
+
+
+# the paper's parametric-study figures, for sweeps whose runs carry the barrier comparison
+from .study import paper_study_figures  # noqa: E402
+
+FIGURES.append(paper_study_figures)

@@ -1,0 +1,360 @@
+"""The paper's parametric study, drawn from a sweep folder (`dasph report DIR`).
+
+Works on any sweep of a scene with `&monitor free_field` and barrier lines (for example
+`inputs/sweep_paper.nml`): each finished run folder holds its summary.json, monitor.csv
+and snapshots, and its free_field/ companion.  Writes into DIR the paper's figures
+(Figs. 14-18), `findings.md` (each reported trend of SCENES.md against what this code
+finds, with the numbers) and the barrier-design table.  Runs that lack the data are skipped.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+MATERIALS = {"viscous": "water", "frictionless": "water", "voellmy": "debris"}
+
+
+def _load_runs(out: Path, rows) -> list[dict]:
+    runs = []
+    for r in rows:
+        if r.get("status") != "finished" or not r.get("hash"):
+            continue
+        folder = out / "runs" / r["hash"]
+        try:
+            summary = json.loads((folder / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if "impact_force_ratio" not in summary:
+            continue
+        from .config import load_scene
+        sc = load_scene(folder / "resolved.nml")
+        runs.append({"folder": folder, "summary": summary, "sc": sc,
+                     "material": MATERIALS.get(sc.material.rheology, sc.material.rheology),
+                     "L": sc.topography.channel_end, "V": round(summary["initial_volume"], 1),
+                     "Fr": summary.get("Fr_front", math.nan)})
+    return runs
+
+
+def _monitor(folder: Path):
+    f = folder / "monitor.csv"
+    return np.genfromtxt(f, delimiter=",", names=True) if f.exists() else None
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def froude_profiles(out, runs) -> Path:
+    """Fr in the monitoring region from the front (first particles in) to the tail (Fig. 14)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=False)
+    for ax, mat in zip(axes, ("water", "debris")):
+        sel = sorted([r for r in runs if r["material"] == mat], key=lambda r: (r["V"], r["L"]))
+        Vs = sorted({r["V"] for r in sel})
+        V = min(Vs, key=lambda v: abs(v - 10.0)) if Vs else None
+        for r in [r for r in sel if r["V"] == V]:
+            m = _monitor(r["folder"])
+            if m is None or "Fr" not in m.dtype.names:
+                continue
+            ok = np.isfinite(m["Fr"]) & (m["n_in_region"] > 0)
+            if ok.any():
+                t = m["t"][ok]
+                ax.plot(t - t[0], m["Fr"][ok], label=f"L = {r['L']:g} m")
+        ax.set_title(f"{mat}, V = {V:g} m^3" if V else mat)
+        ax.set_xlabel("time since the front entered the monitoring region (s)")
+        ax.set_ylabel("Fr (monitoring region)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Froude number near the mouth, front to tail (paper's Fig. 14)", fontsize=9)
+    fig.tight_layout()
+    path = out / "study_froude.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def spreading(out, runs) -> Path:
+    """Largest spreading angle against Fr_front and against volume (Fig. 15)."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    for mat, marker in (("water", "o"), ("debris", "s")):
+        sel = [r for r in runs if r["material"] == mat]
+        if not sel:
+            continue
+        beta = [r["summary"].get("spreading_angle_max_deg", math.nan) for r in sel]
+        a1.scatter([r["Fr"] for r in sel], beta, marker=marker, c=[r["V"] for r in sel], cmap="viridis",
+                   label=mat, edgecolors="k", linewidths=0.4)
+        a2.scatter([r["V"] for r in sel], beta, marker=marker, c=[r["L"] for r in sel], cmap="plasma",
+                   label=mat, edgecolors="k", linewidths=0.4)
+    a1.set_xscale("log")
+    a1.set_xlabel("Fr_front (colour: volume)")
+    a2.set_xlabel("released volume (m^3) (colour: channel length)")
+    for a in (a1, a2):
+        a.set_ylabel("largest spreading angle (deg)")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("Spreading angle (paper's Fig. 15)", fontsize=9)
+    fig.tight_layout()
+    path = out / "study_spreading.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def final_deposit(r):
+    """(S, Y, H, summary) of a run's final deposit on a plan grid (kernel sum of the last snapshot)."""
+    from . import diagnostics, engine
+    snaps = sorted((r["folder"] / "snapshots").glob("*.npz"))
+    with np.load(snaps[-1]) as z:
+        fluid = z["kind"] == 0
+        s, y, V, hs = z["s"][fluid], z["y"][fluid], z["V"][fluid], float(z["hs"])
+        dims = int(z["dims"])
+    if dims != 2:
+        return None
+    t = r["sc"].topography
+    gs = r["sc"].monitor.grid_spacing
+    S, Y = np.meshgrid(np.arange(t.channel_end - 10.0, min(s.max(), t.channel_end + 40.0) + hs, gs),
+                       np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
+    H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
+                               np.ascontiguousarray(V), engine.Kernel("poly6", 2, hs)).reshape(S.shape)
+    info = diagnostics.deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width,
+                                       r["sc"].monitor.contour_interval)
+    return S, Y, H, info
+
+
+def deposit_grid(out, runs) -> Path | None:
+    """Debris deposits for every channel length and volume, 0.02 m contours (Fig. 16)."""
+    plt = _plt()
+    sel = [r for r in runs if r["material"] == "debris"]
+    if not sel:
+        return None
+    Ls = sorted({r["L"] for r in sel})
+    Vs = sorted({r["V"] for r in sel})
+    fig, axes = plt.subplots(len(Ls), len(Vs), figsize=(3.2 * len(Vs), 2.4 * len(Ls)), squeeze=False)
+    for r in sel:
+        ax = axes[Ls.index(r["L"]), Vs.index(r["V"])]
+        dep = final_deposit(r)
+        if dep is None:
+            continue
+        S, Y, H, info = dep
+        r["deposit"] = info
+        c = r["sc"].monitor.contour_interval
+        levels = np.arange(c, max(H.max(), 2 * c) + 1e-9, c)
+        ax.contourf(S - r["L"], Y, H, levels=levels, cmap="YlOrBr")
+        ax.contour(S - r["L"], Y, H, levels=levels, colors="k", linewidths=0.2)
+        w = 0.5 * r["sc"].topography.channel_width
+        ax.plot([-10, 0, 0], [w, w, 10], "k-", lw=0.6)
+        ax.plot([-10, 0, 0], [-w, -w, -10], "k-", lw=0.6)
+        ax.set_xlim(-10, 25)
+        ax.set_ylim(-10, 10)
+        ax.set_aspect("equal")
+        ax.set_title(f"L = {r['L']:g} m, V = {r['V']:g} m^3", fontsize=8)
+        ax.tick_params(labelsize=6)
+    fig.suptitle("Debris deposits, distance from the mouth (m); contours every 0.02 m (paper's Fig. 16)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = out / "study_deposits.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def lateral_forces(out, runs) -> Path | None:
+    """Lateral force split and mean k_y for 10 and 30 m^3 of debris on the longest channel (Fig. 17)."""
+    plt = _plt()
+    sel = [r for r in runs if r["material"] == "debris"]
+    if not sel:
+        return None
+    L = max(r["L"] for r in sel)
+    picks = [min((r for r in sel if r["L"] == L), key=lambda r: abs(r["V"] - v)) for v in (10.0, 30.0)]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex="col")
+    for col, r in enumerate(dict.fromkeys(id(p) for p in picks)):
+        run = next(p for p in picks if id(p) == r)
+        m = _monitor(run["folder"])
+        if m is None or "Fy_pressure" not in m.dtype.names:
+            continue
+        for k in ("Fy_pressure", "Fy_friction", "Fy_turbulence"):
+            axes[0, col].plot(m["t"], m[k] / 1000, label=k[3:])
+        axes[0, col].set_title(f"debris, L = {L:g} m, V = {run['V']:g} m^3", fontsize=9)
+        axes[0, col].set_ylabel("lateral force per side (kN)")
+        axes[0, col].legend(fontsize=8)
+        if "ky" in m.dtype.names:
+            axes[1, col].plot(m["t"], m["ky"], label="mean k_y")
+            axes[1, col].fill_between(m["t"], m["ky_act"], m["ky_pass"], alpha=0.25, label="bounds")
+            axes[1, col].legend(fontsize=8)
+        axes[1, col].set_ylabel("k_y past the mouth")
+        axes[1, col].set_xlabel("time after the gate opens (s)")
+        for a in axes[:, col]:
+            a.grid(alpha=0.3)
+    fig.suptitle("Lateral forces and earth pressure beyond the mouth (paper's Fig. 17)", fontsize=9)
+    fig.tight_layout()
+    path = out / "study_lateral.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def impact_ratios(out, runs) -> Path:
+    """3-D over free-field maximum impact force per width against distance (Fig. 18)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, mat in zip(axes, ("water", "debris")):
+        sel = sorted([r for r in runs if r["material"] == mat], key=lambda r: r["Fr"])
+        if not sel:
+            continue
+        frs = np.log10(np.array([max(r["Fr"], 1e-3) for r in sel]))
+        norm = plt.Normalize(frs.min(), frs.max() if frs.max() > frs.min() else frs.min() + 1)
+        for r, f in zip(sel, frs):
+            rat = r["summary"]["impact_force_ratio"]
+            d = [x["distance"] for x in rat]
+            q = [x["ratio"] for x in rat]
+            ax.plot(d, q, "-", color=plt.cm.viridis(norm(f)), lw=1,
+                    label=f"L {r['L']:g}, V {r['V']:g}, Fr {r['Fr']:.1f}" if len(sel) <= 6 else None)
+        ax.axhline(0.5, color="0.4", ls="--", lw=0.8)
+        ax.set_title(f"{mat} (colour: log10 Fr_front)")
+        ax.set_xlabel("barrier distance downstream of the mouth (m)")
+        ax.grid(alpha=0.3)
+        if len(sel) <= 6:
+            ax.legend(fontsize=7)
+    axes[0].set_ylabel("F/L with spreading / F/L free field")
+    fig.suptitle("Impact force reduction by spreading (paper's Fig. 18)", fontsize=9)
+    fig.tight_layout()
+    path = out / "study_impact.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def design_table(runs) -> tuple[list[str], list[list]]:
+    """Reduction factor (3-D / free field) on the free-field design force at each barrier
+    distance, per material, volume and Fr_front, and the distance beyond which the
+    reduction exceeds 50 % (the ratio stays below 0.5 from there on)."""
+    dists = [x["distance"] for x in runs[0]["summary"]["impact_force_ratio"]] if runs else []
+    head = ["material", "V (m^3)", "L (m)", "Fr_front"] + [f"{d:g} m" for d in dists] + ["50 % beyond (m)"]
+    body = []
+    for r in sorted(runs, key=lambda r: (r["material"], r["V"], r["Fr"])):
+        rat = [x["ratio"] for x in r["summary"]["impact_force_ratio"]]
+        beyond = None
+        for k in range(len(rat)):
+            tail = [q for q in rat[k:] if not math.isnan(q)]
+            if tail and all(q < 0.5 for q in tail):
+                beyond = dists[k]
+                break
+        body.append([r["material"], f"{r['V']:g}", f"{r['L']:g}", f"{r['Fr']:.2f}"]
+                    + ["-" if math.isnan(q) else f"{q:.2f}" for q in rat]
+                    + ["none" if beyond is None else f"{beyond:g}"])
+    return head, body
+
+
+def _corr(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 3 or np.std(a[ok]) == 0 or np.std(b[ok]) == 0:
+        return math.nan
+    return float(np.corrcoef(a[ok], b[ok])[0, 1])
+
+
+def findings(runs) -> list[str]:
+    """Each trend the paper reports (SCENES.md), with what this code finds."""
+    W = [r for r in runs if r["material"] == "water"]
+    D = [r for r in runs if r["material"] == "debris"]
+    out = []
+    # (1) Froude numbers
+    pairs = [(w["Fr"] / d["Fr"]) for w in W for d in D if w["L"] == d["L"] and w["V"] == d["V"] and d["Fr"] > 0]
+    if pairs:
+        out.append(f"1. **Fr of water vs debris at the same L** (paper: 2-6 times): water/debris Fr_front ratio "
+                   f"{min(pairs):.1f}-{max(pairs):.1f} (median {np.median(pairs):.1f}) over {len(pairs)} pairs.")
+    if D:
+        byL = {L: np.mean([d["Fr"] for d in D if d["L"] == L]) for L in sorted({d["L"] for d in D})}
+        txt = ", ".join(f"L = {L:g} m: {v:.2f}" for L, v in byL.items())
+        Ls = sorted(byL)
+        sat = ""
+        if len(Ls) >= 3:
+            g1 = byL[Ls[-2]] - byL[Ls[0]]
+            g2 = byL[Ls[-1]] - byL[Ls[-2]]
+            sat = (f" Growth from {Ls[0]:g} to {Ls[-2]:g} m: {g1:+.2f}; from {Ls[-2]:g} to {Ls[-1]:g} m: {g2:+.2f} "
+                   f"({'saturates or falls' if g2 <= 0.25 * abs(g1) else 'keeps growing'}).")
+        out.append(f"   **Debris Fr_front against L** (paper: grows, saturates between 20 and 80 m; on the longest "
+                   f"channel the flow nearly stops before the mouth): mean over volumes {txt}.{sat}")
+    # (2) spreading angles
+    if W:
+        c = _corr([w["Fr"] for w in W], [w["summary"].get("spreading_angle_max_deg") for w in W])
+        out.append(f"2. **Water's spreading angle against Fr_front** (paper: falls as Fr rises): correlation "
+                   f"{c:+.2f} ({'agrees' if c < -0.3 else 'does not clearly agree'}).")
+    if D:
+        cv = _corr([d["V"] for d in D], [d["summary"].get("spreading_angle_max_deg") for d in D])
+        cf = _corr([d["Fr"] for d in D], [d["summary"].get("spreading_angle_max_deg") for d in D])
+        out.append(f"   **Debris spreading angle** (paper: grows with volume, correlates poorly with Fr): correlation "
+                   f"with V {cv:+.2f}, with Fr_front {cf:+.2f} "
+                   f"({'agrees' if cv > 0.3 and abs(cf) < abs(cv) else 'does not clearly agree'}).")
+    # (3) deposits
+    if D:
+        run_past = {r["V"]: [] for r in D}
+        for d in D:
+            run_past[d["V"]].append(d["summary"].get("runout_s", math.nan) - d["L"])
+        txt = ", ".join(f"{V:g} m^3: {np.nanmean(v):.1f} m" for V, v in sorted(run_past.items()))
+        beside = [d["deposit"]["share_beside_mouth"] for d in D if "deposit" in d]
+        peak = [d["deposit"]["s_of_max_depth"] - d["L"] for d in D if "deposit" in d]
+        extra = ""
+        if beside:
+            extra = (f" Share of the deposit beside the mouth: {100 * min(beside):.0f}-{100 * max(beside):.0f} %; "
+                     f"deepest point {np.median(peak):+.1f} m from the mouth (median).")
+        out.append(f"3. **Debris piles up in front of the mouth; larger volumes do not run much further** "
+                   f"(runout past the mouth, mean over L): {txt}.{extra}")
+    # (4) impact forces
+    def ratio_at(r, d):
+        for x in r["summary"]["impact_force_ratio"]:
+            if abs(x["distance"] - d) < 1e-9:
+                return x["ratio"]
+        return math.nan
+    if W:
+        lo = min(W, key=lambda r: r["Fr"])
+        hi = max(W, key=lambda r: r["Fr"])
+        out.append(f"4. **Water, F/L 3-D over free field at 20 m** (paper: about 0.3 for the lowest Fr, about 0.5 for "
+                   f"Fr_front = 27.9): {ratio_at(lo, 20.0):.2f} at the lowest Fr_front ({lo['Fr']:.1f}, L = "
+                   f"{lo['L']:g} m, V = {lo['V']:g} m^3), {ratio_at(hi, 20.0):.2f} at the highest ({hi['Fr']:.1f}).")
+    for V, dmax, band in ((10.0, 5.0, "0.5-0.9 within 5 m"), (20.0, 10.0, "0.25-0.5 at 10 m")):
+        sel = [d for d in D if abs(d["V"] - V) < 0.5]
+        if not sel:
+            continue
+        if V == 10.0:
+            vals = [ratio_at(d, x) for d in sel for x in (0.0, 2.0, 4.0)]
+        else:
+            vals = [ratio_at(d, 10.0) for d in sel]
+        vals = [v for v in vals if not math.isnan(v)]
+        if vals:
+            out.append(f"   **{V:g} m^3 of debris** (paper: {band}): {min(vals):.2f}-{max(vals):.2f} over the channel "
+                       "lengths (NaN where neither run reaches the line).")
+    return out
+
+
+def paper_study_figures(out, columns, rows) -> list[Path]:
+    """The figures, findings.md and the barrier-design table of a parametric sweep."""
+    out = Path(out)
+    runs = _load_runs(out, rows)
+    if not runs:
+        return []
+    written = [froude_profiles(out, runs), spreading(out, runs)]
+    for fn in (deposit_grid, lateral_forces):
+        p = fn(out, runs)
+        if p:
+            written.append(p)
+    written.append(impact_ratios(out, runs))
+    head, body = design_table(runs)
+    from .output import atomic_write_text
+    table = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in body]
+    atomic_write_text(out / "design_table.md", "# Barrier design: reduction factor on the free-field force\n\n"
+                      "F/L with spreading (quasi-3-D) over F/L free field (quasi-2-D), maxima over time, at each "
+                      "barrier distance downstream of the mouth; '-' where neither run reaches the line. Last "
+                      "column: the distance beyond which the reduction exceeds 50 %.\n\n" + "\n".join(table) + "\n")
+    atomic_write_text(out / "design_table.csv", ",".join(head) + "\n" + "\n".join(",".join(r) for r in body) + "\n")
+    atomic_write_text(out / "findings.md", "# Findings of the parametric study\n\n"
+                      f"{len(runs)} runs ({sum(r['material'] == 'water' for r in runs)} water, "
+                      f"{sum(r['material'] == 'debris' for r in runs)} debris).\n\n" + "\n".join(findings(runs)) + "\n")
+    return written + [out / "design_table.md", out / "design_table.csv", out / "findings.md"]
