@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+import warnings
+
 MATERIALS = {"viscous": "water", "frictionless": "water", "voellmy": "debris"}
 
 
@@ -141,12 +143,16 @@ def deposit_grid(out, runs) -> Path | None:
         ax = axes[Ls.index(r["L"]), Vs.index(r["V"])]
         dep = final_deposit(r)
         if dep is None:
+            ax.text(0.5, 0.5, f"L = {r['L']:g} m, V = {r['V']:g} m^3:\nstopped in the channel", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([])
             continue
         S, Y, H, info = dep
         r["deposit"] = info
         c = r["sc"].monitor.contour_interval
         levels = np.arange(c, max(H.max(), 2 * c) + 1e-9, c)
-        ax.contourf(S - r["L"], Y, H, levels=levels, cmap="YlOrBr")
+        ax.contourf(S - r["L"], Y, H, levels=levels, cmap="YlOrBr", extend="max")
         ax.contour(S - r["L"], Y, H, levels=levels, colors="k", linewidths=0.2)
         w = 0.5 * r["sc"].topography.channel_width
         ax.plot([-10, 0, 0], [w, w, 10], "k-", lw=0.6)
@@ -208,13 +214,14 @@ def impact_ratios(out, runs) -> Path:
         sel = sorted([r for r in runs if r["material"] == mat], key=lambda r: r["Fr"])
         if not sel:
             continue
-        frs = np.log10(np.array([max(r["Fr"], 1e-3) for r in sel]))
-        norm = plt.Normalize(frs.min(), frs.max() if frs.max() > frs.min() else frs.min() + 1)
+        frs = np.log10(np.array([max(r["Fr"], 1e-3) if r["Fr"] == r["Fr"] else np.nan for r in sel]))
+        lo, hi = (np.nanmin(frs), np.nanmax(frs)) if np.isfinite(frs).any() else (0.0, 1.0)
+        norm = plt.Normalize(lo, hi if hi > lo else lo + 1)
         for r, f in zip(sel, frs):
             rat = r["summary"]["impact_force_ratio"]
             d = [x["distance"] for x in rat]
             q = [x["ratio"] for x in rat]
-            ax.plot(d, q, "-", color=plt.cm.viridis(norm(f)), lw=1,
+            ax.plot(d, q, "-", color=plt.cm.viridis(norm(f)) if np.isfinite(f) else "0.6", lw=1,
                     label=f"L {r['L']:g}, V {r['V']:g}, Fr {r['Fr']:.1f}" if len(sel) <= 6 else None)
         ax.axhline(0.5, color="0.4", ls="--", lw=0.8)
         ax.set_title(f"{mat} (colour: log10 Fr_front)")
@@ -271,8 +278,11 @@ def findings(runs) -> list[str]:
         out.append(f"1. **Fr of water vs debris at the same L** (paper: 2-6 times): water/debris Fr_front ratio "
                    f"{min(pairs):.1f}-{max(pairs):.1f} (median {np.median(pairs):.1f}) over {len(pairs)} pairs.")
     if D:
-        byL = {L: np.mean([d["Fr"] for d in D if d["L"] == L]) for L in sorted({d["L"] for d in D})}
-        txt = ", ".join(f"L = {L:g} m: {v:.2f}" for L, v in byL.items())
+        byL = {L: float(np.nanmean([d["Fr"] for d in D if d["L"] == L])) for L in sorted({d["L"] for d in D})}
+        stopped = {L: sum(1 for d in D if d["L"] == L and not d["Fr"] == d["Fr"]) for L in byL}
+        txt = ", ".join(f"L = {L:g} m: {v:.2f}" + (f" ({stopped[L]} of {sum(d['L'] == L for d in D)} runs never "
+                                                     "reached the monitoring region)" if stopped[L] else "")
+                        for L, v in byL.items())
         Ls = sorted(byL)
         sat = ""
         if len(Ls) >= 3:
