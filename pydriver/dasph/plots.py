@@ -15,6 +15,15 @@ import numpy as np  # noqa: E402
 from .scene import FLUID  # noqa: E402
 
 
+def save_figure(fig, path: Path, dpi=130, tight=True) -> Path:
+    """Lay out, write and close a figure; returns its path."""
+    if tight:
+        fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
+
+
 def load_snapshots(out: Path) -> list[dict]:
     snaps = []
     for f in sorted((Path(out) / "snapshots").glob("*.npz")):
@@ -134,10 +143,7 @@ def plan_views(sc, out: Path, times=None) -> Path:
     fig.colorbar(sc_, ax=axes.ravel().tolist(), label="depth h (m)", shrink=0.8)
     fig.suptitle(f"{sc.scene.title}: plan view after the gate opens (red arrows: velocity, the longest "
                  f"{umax:.2g} m/s; shaded: flow outline including the smoothing length)", fontsize=9)
-    path = Path(out) / "plan_views.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "plan_views.png", dpi=130, tight=False)
 
 
 def sensor_depths(sc, out: Path) -> Path | None:
@@ -154,11 +160,7 @@ def sensor_depths(sc, out: Path) -> Path | None:
     ax.set_title(f"{sc.scene.title}: depth at the sensor")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(out) / "sensor_depth.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "sensor_depth.png", dpi=130)
 
 
 def _monitor(out: Path):
@@ -199,11 +201,7 @@ def front_history(sc, out: Path) -> Path | None:
     ax.set_title(sc.scene.title + ": front position")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
-    path = Path(out) / "front_position.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "front_position.png", dpi=130)
 
 
 def gauge_depths(sc, out: Path) -> Path | None:
@@ -227,11 +225,7 @@ def gauge_depths(sc, out: Path) -> Path | None:
     ax.set_title(sc.scene.title + ": depth at the gauges")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(out) / "gauge_depths.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "gauge_depths.png", dpi=130)
 
 
 def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
@@ -311,11 +305,7 @@ def flow_diagnostics(sc, out: Path) -> Path | None:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time after the gate opens (s)")
     axes[0, 0].set_title(sc.scene.title + ": flow diagnostics")
-    fig.tight_layout()
-    path = Path(out) / "flow_diagnostics.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "flow_diagnostics.png", dpi=130)
 
 
 def impact_force_ratio(sc, out: Path) -> Path | None:
@@ -338,11 +328,7 @@ def impact_force_ratio(sc, out: Path) -> Path | None:
     a2.set_ylim(0, max(1.05, float(np.nanmax(d["ratio"])) * 1.05))
     a2.grid(alpha=0.3)
     fig.suptitle(sc.scene.title + f": barrier impact force, alpha rho h U^2", fontsize=9)
-    fig.tight_layout()
-    path = Path(out) / "impact_force_ratio.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out) / "impact_force_ratio.png", dpi=130)
 
 
 def animation(sc, out: Path, frames) -> Path | None:

@@ -46,10 +46,13 @@ def _monitor(folder: Path):
 
 
 def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plt
     return plt
+
+
+def save_figure(fig, path, dpi=130, tight=True):
+    from .plots import save_figure as save
+    return save(fig, path, dpi, tight)
 
 
 def froude_profiles(out, runs) -> Path:
@@ -74,11 +77,7 @@ def froude_profiles(out, runs) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("Froude number near the mouth, front to tail (paper's Fig. 14)", fontsize=9)
-    fig.tight_layout()
-    path = out / "study_froude.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "study_froude.png", dpi=130)
 
 
 def spreading(out, runs) -> Path:
@@ -102,11 +101,7 @@ def spreading(out, runs) -> Path:
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     fig.suptitle("Spreading angle (paper's Fig. 15)", fontsize=9)
-    fig.tight_layout()
-    path = out / "study_spreading.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "study_spreading.png", dpi=130)
 
 
 def final_deposit(r):
@@ -164,11 +159,7 @@ def deposit_grid(out, runs) -> Path | None:
         ax.tick_params(labelsize=6)
     fig.suptitle("Debris deposits, distance from the mouth (m); contours every 0.02 m (paper's Fig. 16)",
                  fontsize=9)
-    fig.tight_layout()
-    path = out / "study_deposits.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "study_deposits.png", dpi=110)
 
 
 def lateral_forces(out, runs) -> Path | None:
@@ -199,11 +190,7 @@ def lateral_forces(out, runs) -> Path | None:
         for a in axes[:, col]:
             a.grid(alpha=0.3)
     fig.suptitle("Lateral forces and earth pressure beyond the mouth (paper's Fig. 17)", fontsize=9)
-    fig.tight_layout()
-    path = out / "study_lateral.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "study_lateral.png", dpi=130)
 
 
 def impact_ratios(out, runs) -> Path:
@@ -231,11 +218,7 @@ def impact_ratios(out, runs) -> Path:
             ax.legend(fontsize=7)
     axes[0].set_ylabel("F/L with spreading / F/L free field")
     fig.suptitle("Impact force reduction by spreading (paper's Fig. 18)", fontsize=9)
-    fig.tight_layout()
-    path = out / "study_impact.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "study_impact.png", dpi=130)
 
 
 def design_table(runs) -> tuple[list[str], list[list]]:
