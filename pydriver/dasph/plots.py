@@ -266,7 +266,8 @@ def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
     ax.set_title(f"{sc.scene.title}: deposit at t = {sim.t:.1f} s; length {info['length']:.1f} m, width "
                  f"{info['width']:.1f} m, max depth {info['max_depth']:.2f} m, "
                  f"{100 * info['share_beside_mouth']:.1f} % of the volume beside the mouth", fontsize=8)
-    ax.legend(fontsize=8, loc="upper right")
+    if bed.half.any():
+        ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     path = Path(out) / "deposit_map.png"
     fig.savefig(path, dpi=130)
