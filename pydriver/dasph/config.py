@@ -131,9 +131,11 @@ SCHEMA: dict[str, list[Key]] = {
         _k("periodic_sides", "bool", False, "-", "dims = 2: periodic side boundaries for s < channel_end"),
     ],
     "numerics": [
-        _k("B", "float", 10.0, "-", "smoothing-length coefficient (l = B particle spacings)", minimum=2.0),
+        _k("B", "float", 10.0, "-",
+           "smoothing-length coefficient (l = B particle spacings); at least 3.28 (1-D) and 1.95 (2-D) with poly6, "
+           "3.39 and 1.95 with the Gaussian, so that a particle's own volume makes at most a third of its depth sum", positive=True),
         _k("B_channel", "float", 10.0, "-", "B of the quasi-2-D channel phase of a hand-over run (handover = .true.)",
-           minimum=2.0),
+           positive=True),
         _k("cfl", "float", 0.1, "-", "CFL number: dt = cfl l / max(|U| + sqrt(k g_n h))",
            positive=True, maximum=0.5),
         _k("dt_max", "float", 0.05, "s", "largest time step", positive=True),
@@ -152,6 +154,9 @@ SCHEMA: dict[str, list[Key]] = {
         _k("sensor_s", "floats", NONE, "m", "depth sensors: along-bed positions"),
         _k("sensor_y", "floats", NONE, "m", "depth sensors: cross-slope positions (dims = 2; default 0)"),
         _k("sensor_every", "float", 0.01, "s", "interval of the sensor record", positive=True),
+        _k("checkpoint_every", "float", 0.0, "s",
+           "simulated time between checkpoints (checkpoint.npz, for dasph run --resume); 0: none, "
+           "except the one written when a run is interrupted", minimum=0.0),
     ],
     "monitor": [
         _k("every", "float", 0.05, "s", "interval of the monitored diagnostics (monitor.csv)", positive=True),
@@ -324,11 +329,13 @@ def load_scene(path, overrides: list[str] | tuple = ()) -> Scene:
     path = Path(path)
     nml = _read_namelist(path)
     raw: dict[str, dict] = {g: {} for g in SCHEMA}
-    for group, content in nml.items():
+    seen = set()
+    for group, content in nml.items():  # f90nml yields a repeated group once per occurrence
         if group not in SCHEMA:
             raise InputError(path, group, None, "unknown group" + _suggest(group, list(SCHEMA)))
-        if isinstance(content, list):
+        if isinstance(content, list) or group in seen:
             raise InputError(path, group, None, "group given more than once")
+        seen.add(group)
         for key, value in content.items():
             raw[group][key] = value
     for item in overrides:
@@ -364,6 +371,31 @@ def build_scene(raw: dict, path=Path("<memory>")) -> Scene:
 
 def _replace(scene: Scene, group: str, **changes) -> Scene:
     return dataclasses.replace(scene, **{group: dataclasses.replace(getattr(scene, group), **changes)})
+
+
+# W(0) l^dims of the depth kernels (fortran/kernels.f90): poly6, and the Gaussian with a = l/2
+# truncated at 3a and renormalised
+_W0 = {("poly6", 1): 35.0 / 32.0, ("poly6", 2): 4.0 / math.pi,
+       ("gaussian", 1): 2.0 / (math.sqrt(math.pi) * math.erf(3.0)),
+       ("gaussian", 2): 4.0 / (math.pi * (1.0 - math.exp(-9.0)))}
+SELF_SHARE_MAX = 1.0 / 3.0
+
+
+def min_B(kernel: str, dims: int) -> float:
+    """Smallest smoothing-length coefficient at which a particle's own volume makes at most
+    a third of its depth sum on a regular lattice: V W(0) / h = W(0) l^dims / B^dims."""
+    return (_W0[kernel, dims] / SELF_SHARE_MAX) ** (1.0 / dims)
+
+
+def _check_B(p, key, B, kernel, dims, used_for):
+    b_min = min_B(kernel, dims)
+    if B < b_min - 1e-12:
+        share = _W0[kernel, dims] / B ** dims
+        raise InputError(p, "numerics", key,
+                         f"must be >= {b_min:.2f} with {dims}-D {kernel} kernels ({used_for}), got {B:g}: "
+                         f"with l = B spacings a particle's own volume would make {100 * share:.0f} % of its "
+                         f"depth sum (at most a third keeps the depth and its gradient a sum over neighbours "
+                         f"rather than over the particle itself; V W(0)/h = {_W0[kernel, dims]:.3g}/B^{dims})")
 
 
 def validate(sc: Scene) -> Scene:
@@ -413,6 +445,13 @@ def validate(sc: Scene) -> Scene:
         n_s = (r.s_max - r.s_min) / r.spacing
         if n_s < 1.0:
             raise InputError(p, "release", "spacing", f"is larger than the release ({r.s_max - r.s_min} m)")
+        bed_lo, bed_hi = t.s_start, t.s_start + sum(t.seg_length)
+        if r.s_min < bed_lo - 1e-9:
+            raise InputError(p, "release", "s_min", f"{r.s_min:g} m lies upstream of the bed (it starts at "
+                             f"&topography s_start = {bed_lo:g} m); the release must lie on the bed")
+        if r.s_max > bed_hi + 1e-9:
+            raise InputError(p, "release", "s_max", f"{r.s_max:g} m lies beyond the end of the bed "
+                             f"(s = {bed_hi:g} m); the release must lie on the bed")
         h_min = r.depth + r.depth_gradient * (r.s_min - r.s_max)
         if h_min <= 0:
             raise InputError(p, "release", "depth_gradient",
@@ -426,6 +465,18 @@ def validate(sc: Scene) -> Scene:
         if not f.is_file():
             raise InputError(p, "release", "file", f"release file '{f}' does not exist")
 
+    if dims == 1:
+        _check_B(p, "B", nm.B, nm.kernel, 1, "dims = 1")
+    else:
+        _check_B(p, "B", nm.B, nm.kernel, 2, "dims = 2")
+        if sc.scene.handover:
+            _check_B(p, "B_channel", nm.B_channel, nm.kernel, 1, "the quasi-2-D channel phase of the hand-over")
+        elif sc.monitor.free_field:
+            _check_B(p, "B", nm.B, nm.kernel, 1, "also used by the quasi-2-D free-field run")
+    if nm.cfl > 0.2:
+        warnings.warn(f"{p}: &numerics cfl: {nm.cfl:g} is above 0.2; the explicit update then adds energy "
+                      "(measured: a frictionless collapse gains 2-5 % at cfl 0.2-0.5, 0.3 % at 0.1)",
+                      stacklevel=2)
     if nm.dt_min >= nm.dt_max:
         raise InputError(p, "numerics", "dt_min", f"must be below dt_max ({nm.dt_max}), got {nm.dt_min}")
     if o.times is not None and o.every is not None:
@@ -448,6 +499,12 @@ def validate(sc: Scene) -> Scene:
         if r.s_max > t.channel_end:
             raise InputError(p, "release", "s_max",
                              f"the release must lie inside the channel (s_max <= channel_end = {t.channel_end})")
+        walls = [k for k in ("back_wall", "gate") if getattr(b, k)]
+        if walls and (abs(r.y_min + half) > 1e-9 or abs(r.y_max - half) > 1e-9):
+            raise InputError(p, "release", "y_min" if abs(r.y_min + half) > 1e-9 else "y_max",
+                             f"with {' and '.join(walls)} in a periodic channel the storage is the channel's "
+                             f"full width: the release must span y = {-half:g} .. {half:g} m (got {r.y_min:g} .. "
+                             f"{r.y_max:g}), or the ghost walls leave a gap beside them")
         if t.channel_width < 2.0 * nm.B * r.spacing:
             raise InputError(p, "topography", "channel_width",
                              f"is narrower than two smoothing lengths (2 B spacing = {2 * nm.B * r.spacing:g} m); "
@@ -457,18 +514,40 @@ def validate(sc: Scene) -> Scene:
             raise InputError(p, "scene", "handover", "needs periodic_sides = .true. (the channel of the 1-D phase)")
         if t.channel_end >= 1e29:
             raise InputError(p, "topography", "channel_end", "must be set for handover (the hand-over point)")
+        if r.kind != "box":
+            raise InputError(p, "release", "kind", "must be 'box' for handover (the 1-D phase is extruded "
+                             "across the box's y_min .. y_max)")
     mo = sc.monitor
     if mo.barrier_lines is not None and t.channel_end >= 1e29:
         raise InputError(p, "monitor", "barrier_lines", "need a channel mouth (&topography channel_end)")
     if mo.barrier_lines is not None:
         end = t.s_start + sum(t.seg_length)
-        far = [d for d in mo.barrier_lines if t.channel_end + d > end]
+        far = [d for d in mo.barrier_lines if t.channel_end + d + 0.5 * mo.barrier_strip > end]
         if far:
-            raise InputError(p, "monitor", "barrier_lines", f"{far} lie beyond the end of the bed (s = {end:g} m)")
+            raise InputError(p, "monitor", "barrier_lines",
+                             f"{far} m past the mouth lie (with half the {mo.barrier_strip:g} m barrier_strip) "
+                             f"beyond the end of the bed (s = {end:g} m, {end - t.channel_end:g} m past the mouth)")
     if mo.free_field and (dims != 2 or mo.barrier_lines is None):
         raise InputError(p, "monitor", "free_field", "needs dims = 2 and barrier_lines")
     if o.sensor_y is not None and (o.sensor_s is None or len(o.sensor_y) != len(o.sensor_s)):
         raise InputError(p, "output", "sensor_y", "needs one value per sensor_s")
+    bed = (t.s_start, t.s_start + sum(t.seg_length))
+    off = [x for x in (o.sensor_s or []) if not bed[0] <= x <= bed[1]]
+    if off:
+        raise InputError(p, "output", "sensor_s", f"{off} lie off the bed (s = {bed[0]:g} .. {bed[1]:g} m)")
+    if dims == 2 and o.sensor_y is not None:
+        half_basin = 0.5 * max(t.basin_width, t.channel_width)
+        off = [y for y in o.sensor_y if abs(y) > half_basin]
+        if off:
+            raise InputError(p, "output", "sensor_y",
+                             f"{off} lie outside the basin (|y| <= basin_width/2 = {half_basin:g} m)")
+    for key in ("froude_s_min", "froude_s_max"):
+        x = getattr(mo, key)
+        if x is not None and not bed[0] <= x <= bed[1]:
+            raise InputError(p, "monitor", key, f"{x:g} m lies off the bed (s = {bed[0]:g} .. {bed[1]:g} m)")
+    if mo.froude_s_min is not None and mo.froude_s_max is not None and mo.froude_s_min >= mo.froude_s_max:
+        raise InputError(p, "monitor", "froude_s_max",
+                         f"must exceed froude_s_min ({mo.froude_s_min:g} m), got {mo.froude_s_max:g}")
     ob = sc.observations
     for tk, vk in (("front_t", "front"), ("spread_t", "spread"), ("arrival_s", "arrival_t"),
                    ("arrival_s", "peak_depth")):
@@ -487,14 +566,18 @@ def phi_eff(phi_bed: float, r_u: float) -> float:
     return _phi_eff(phi_bed, r_u)
 
 
-def write_namelist(scene: Scene, path) -> None:
-    """Write the fully resolved scene (every key with the value used)."""
+def namelist_text(scene: Scene) -> str:
+    """The fully resolved scene as namelist text (every key with the value used)."""
     nml = f90nml.Namelist()
     for g, values in scene.given().items():
         nml[g] = f90nml.Namelist(values)
-    text = str(nml) + "\n"
+    return str(nml) + "\n"
+
+
+def write_namelist(scene: Scene, path) -> None:
+    """Write the fully resolved scene (every key with the value used)."""
     from .output import atomic_write_text
-    atomic_write_text(Path(path), text)
+    atomic_write_text(Path(path), namelist_text(scene))
 
 
 def schema_markdown() -> str:

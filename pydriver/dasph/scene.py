@@ -128,12 +128,22 @@ def _file_lattice(sc: Scene, dims: int):
     except ValueError as exc:
         raise InputError(sc.path, "release", "file", f"'{path}': {exc}") from None
     data = np.array(rows, float).reshape(-1, len(cols))
-    data = data[data[:, -1] > 0]
-    if len(data) == 0:
-        raise InputError(sc.path, "release", "file", f"'{path}' has no row with h > 0")
     if np.any(~np.isfinite(data)):
         raise InputError(sc.path, "release", "file", f"'{path}' contains non-finite values")
+    if np.any(data[:, -1] < 0):
+        row = int(np.flatnonzero(data[:, -1] < 0)[0]) + 2
+        raise InputError(sc.path, "release", "file", f"'{path}' line {row}: depth h must be >= 0, "
+                         f"got {data[row - 2, -1]:g}")
+    data = data[data[:, -1] > 0]
+    if len(data) == 0:
+        raise InputError(sc.path, "release", "file", f"'{path}' has no row with h > 0 (the release has no volume)")
     sp = r.spacing
+    # one particle per lattice node: a row off the lattice or a repeated node would overlap its neighbours
+    nodes = (data[:, :-1] - data[0, :-1]) / sp
+    if np.any(np.abs(nodes - np.round(nodes)) > 1e-6):
+        raise InputError(sc.path, "release", "spacing", f"'{path}' has rows off a lattice of spacing {sp:g} m")
+    if len(np.unique(np.round(nodes), axis=0)) < len(data):
+        raise InputError(sc.path, "release", "file", f"'{path}' repeats a lattice node (overlapping particles)")
     area = sp if dims == 1 else sp * sp
     y = np.zeros(len(data)) if dims == 1 else data[:, 1]
     return data[:, 0], y, data[:, -1] * area, sp, (1.0 if dims == 1 else sp)

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from . import engine
-from .config import Scene
+from .config import InputError, Scene
 from .scene import Particles, WALL_GATE, build_particles, cross_lattice, extrude, start_dims
 from .terms import Term, active_names, assemble_terms
 from .topography import BedProfile
@@ -38,12 +38,14 @@ class StepFailure(RuntimeError):
 class Simulation:
     """A scene's particles, terms and time loop (quasi-2-D: dims = 1)."""
 
-    def __init__(self, sc: Scene, particles: Particles | None = None):
+    def __init__(self, sc: Scene, particles: Particles | None = None, *, initialise: bool = True):
         self.sc = sc
         self.dims = start_dims(sc)
         self.g = sc.scene.g
         self.bed = BedProfile(sc.topography, sc.path)
         self.p = particles if particles is not None else build_particles(sc, self.dims)
+        if particles is None:
+            self._check_release()
         self.terms: list[Term] = assemble_terms(sc, self.bed, self.dims)
         self.active = active_names(sc, self.bed, self.terms)
         if sc.scene.handover:
@@ -63,9 +65,36 @@ class Simulation:
         self.gate_open = not sc.boundaries.gate
         self._hooks = {}
         self._allocate()
-        self.initialise_depth()
+        if initialise:
+            self.initialise_depth()
 
     # -- set-up -------------------------------------------------------------------------------
+    def _check_release(self):
+        """The release must fit its storage: on the bed and, in a periodic channel, inside the
+        channel's walls and upstream of its mouth (a box is checked by config.validate; this
+        catches release files, whose extent is known only once they are read)."""
+        sc, p = self.sc, self.p
+        if sc.release.kind != "file":
+            return
+        t, nf = sc.topography, p.n_fluid
+        half_ds = 0.5 * sc.release.spacing
+        s_lo, s_hi = float(p.x[:nf].min()) - half_ds, float(p.x[:nf].max()) + half_ds
+        if s_lo < self.bed.s_start - 1e-9 or s_hi > self.bed.s_end + 1e-9:
+            raise InputError(sc.path, "release", "file",
+                             f"the release spans s = {s_lo:g} .. {s_hi:g} m, off the bed "
+                             f"(s = {self.bed.s_start:g} .. {self.bed.s_end:g} m)")
+        if self.dims == 2 and sc.boundaries.periodic_sides:
+            half = 0.5 * t.channel_width
+            y_out = float(np.abs(p.y[:nf]).max()) + half_ds
+            if y_out > half + 1e-9:
+                raise InputError(sc.path, "release", "file",
+                                 f"the release reaches |y| = {y_out:g} m, beyond the periodic channel's walls "
+                                 f"(|y| <= {half:g} m)")
+            if s_hi > t.channel_end + 1e-9:
+                raise InputError(sc.path, "release", "file",
+                                 f"the release reaches s = {s_hi:g} m, past the channel mouth "
+                                 f"(channel_end = {t.channel_end:g} m); periodic sides hold only inside the channel")
+
     def _allocate(self):
         """Work buffers sized by the particle set (reallocated when it changes).
 
