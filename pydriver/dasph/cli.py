@@ -1,9 +1,12 @@
-"""Command line: ``dasph run SCENE.nml [--out DIR] [--set group.key=value ...]``
-and ``dasph check SCENE.nml``.  Input errors exit with status 2 and a message
-naming the file, group and key, never a traceback."""
+"""Command line: ``dasph run SCENE.nml [--out DIR] [--set group.key=value ...]``,
+``dasph run --resume DIR`` and ``dasph check SCENE.nml``.  Input errors exit with
+status 2 and a message naming the file, group and key, never a traceback; a run that
+fails (a step below dt_min) exits with 1; SIGINT and SIGTERM stop a run cleanly at
+the end of its step with a checkpoint (exit status 130 and 143, 128 + the signal)."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -16,7 +19,9 @@ def _parser():
     ap = argparse.ArgumentParser(prog="dasph", description="Depth-averaged SPH for debris flows and floods.")
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scene")
-    run.add_argument("scene", help="scene file (namelist, .nml)")
+    run.add_argument("scene", nargs="?", help="scene file (namelist, .nml)")
+    run.add_argument("--resume", metavar="DIR",
+                     help="continue the interrupted run in DIR from DIR/checkpoint.npz (with DIR/resolved.nml)")
     run.add_argument("--out", help="output folder (default: &output dir)")
     run.add_argument("--set", action="append", default=[], metavar="GROUP.KEY=VALUE",
                      help="override one key (namelist syntax for the value); repeatable")
@@ -39,6 +44,10 @@ def main(argv=None) -> int:
     try:
         if getattr(args, "handler", None) is not None:
             return args.handler(args)
+        if args.command == "run" and args.resume:
+            return _resume(args)
+        if args.scene is None:
+            raise InputError("dasph run", None, None, "give a scene file, or --resume DIR")
         sc = load_scene(args.scene, args.set)
         if args.command == "check":
             from .solver import Simulation
@@ -46,20 +55,45 @@ def main(argv=None) -> int:
             print(f"{args.scene}: ok ({sim.p.n_fluid} particles, {sim.p.n_ghost} ghosts; "
                   f"active terms: {', '.join(sim.active)})")
             return 0
-        out = Path(args.out if args.out else sc.output.dir)
-        try:
-            from .output import check_writable
-            check_writable(out)
-        except OSError as exc:
-            raise InputError(args.scene, "output", "dir",
-                             f"cannot write the output folder '{out}' ({exc.strerror or exc})") from None
-        from .runner import run_scene
-        res = run_scene(sc, out, progress=not args.quiet and sys.stderr.isatty(),
-                        plots=False if args.no_plots else None)
-        return 0 if res.summary["status"] == "finished" else 1
+        return _run(args, sc, Path(args.out if args.out else sc.output.dir), resume=False)
     except InputError as exc:
         print(f"dasph: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _resume(args) -> int:
+    if args.scene is not None or args.set or args.out:
+        raise InputError("--resume", None, None, "takes only the run folder: the scene is its resolved.nml")
+    out = Path(args.resume)
+    for name in ("resolved.nml", "checkpoint.npz"):
+        if not (out / name).is_file():
+            raise InputError(out / name, None, None, "not found: --resume needs a folder a run was interrupted in")
+    sc = load_scene(out / "resolved.nml")
+    return _run(args, sc, out, resume=True)
+
+
+def _run(args, sc, out: Path, resume: bool) -> int:
+    """Run with SIGINT/SIGTERM turned into a clean stop at the end of the current step
+    (a second signal stops at once)."""
+    from .runner import StopRequest, run_scene
+    stop = StopRequest()
+
+    def handler(signum, frame):
+        if stop():
+            raise SystemExit(128 + signum)
+        stop.request(signum)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        res = run_scene(sc, out, progress=not args.quiet and sys.stderr.isatty(),
+                        plots=False if args.no_plots else None, resume=resume, stop=stop)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    status = res.summary["status"]
+    if status == "interrupted":
+        return 128 + stop.signum
+    return 0 if status == "finished" else 1
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import time
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from . import engine
 from .analytic import DamBreak, error_norm
-from .config import Scene, write_namelist
+from .config import InputError, Scene, write_namelist
 from .monitor import Monitor
 from .output import atomic_write_text, check_writable, snapshot_arrays, write_json, write_npz
 from .progress import Progress
@@ -109,85 +110,294 @@ def observation_table(sc: Scene, extents: list[dict]) -> list[dict]:
     return rows
 
 
-def _settle(sim, tick):
-    """Run behind the closed gate until settle_time or until every particle is slower
-    than settle_speed; then open the gate and restart the clock at t = 0."""
-    b = sim.sc.boundaries
-    speed = b.settle_speed
+class StopRequest:
+    """Asks a run to stop cleanly at the end of its current step (set by the signal
+    handlers of `dasph run`, or by a test); `signum` says why."""
 
-    def settled(s):
-        nf = s.p.n_fluid
-        return speed > 0 and s.steps >= 10 and float(np.sqrt(s.p.u[:nf] ** 2 + s.p.v[:nf] ** 2).max()) < speed
+    def __init__(self):
+        self.signum = None
 
-    sim.run_until(0.0, tick, stop_when=settled)
-    settle_duration = sim.t + b.settle_time
-    sim.t = 0.0
-    sim.open_gate()
-    return settle_duration
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def request(self, signum=signal.SIGINT):
+        self.signum = signum
 
 
-def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: bool | None = None) -> RunResult:
-    """Run a validated scene and write everything into the folder out."""
+CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_FORMAT = 1
+
+
+class _Run:
+    """The time loop of one scene as a sequence of actions between which the whole state
+    is known (so a checkpoint taken there continues bit for bit): settle behind the gate,
+    open it, step toward the next snapshot time, write the snapshot."""
+
+    def __init__(self, sc: Scene, sim: Simulation, out: Path, log):
+        self.sc, self.sim, self.out, self.log = sc, sim, out, log
+        self.times = snapshot_times(sc)
+        self.ref = analytic_reference(sc)
+        self.sensors = Sensors(sc)
+        self.monitor = Monitor(sc)
+        self.phase = "settle" if not sim.gate_open else "release"
+        self.k = 0                       # next snapshot
+        self.resting = False             # the last step found the flow at rest
+        self.came_to_rest = False
+        self.settle_duration = None
+        self.errors, self.extents = [], []
+        self.v0 = sim.p.fluid_volume()
+        if sim.dims == 1 and sc.scene.dims == 2:  # a hand-over run: volume per width until then
+            self.v0 *= sc.release.y_max - sc.release.y_min
+        self.since_checkpoint = 0.0
+        self.wall_before = 0.0           # wall time of the sessions before a resume
+
+    # -- the loop ------------------------------------------------------------------------------
+    def tick(self, sim):
+        if sim.gate_open:
+            self.sensors.record(sim)
+            self.monitor.step(sim)
+
+    def _settled(self):
+        """Every particle slower than settle_speed (after 10 steps), or settle_time is over."""
+        sim, speed = self.sim, self.sc.boundaries.settle_speed
+        if sim.t >= -1e-12:
+            return True
+        nf = sim.p.n_fluid
+        return speed > 0 and sim.steps >= 10 and float(np.sqrt(sim.p.u[:nf] ** 2 + sim.p.v[:nf] ** 2).max()) < speed
+
+    def action(self, bar) -> bool:
+        """Do the next piece of work; False when the run is complete."""
+        sim = self.sim
+        if self.phase == "settle":
+            if not self._settled():
+                self._step(-sim.t, bar)
+                return True
+            self.settle_duration = sim.t + self.sc.boundaries.settle_time
+            sim.t = 0.0
+            sim.open_gate()
+            self.log(f"dasph: gate opened after {self.settle_duration:.3g} s of settling")
+            self.phase = "release"
+        if self.phase == "release":  # the first records, at t = 0
+            self.sensors.record(sim)
+            self.monitor.step(sim)
+            self.phase = "run"
+            return True
+        if self.phase == "done":
+            return False
+        t_snap = self.times[self.k]
+        if sim.t < t_snap - 1e-12 and not self.resting:
+            self._step(t_snap - sim.t, bar)
+            rest = self.sc.scene.rest_speed
+            self.resting = rest > 0 and self.monitor.at_rest(sim, rest)
+            return True
+        write_npz(self.out / "snapshots" / f"{self.k:04d}.npz", **snapshot_arrays(sim))
+        self.extents.append(extent(sim))
+        if self.ref is not None and sim.t > 0:
+            self.errors.append({"t": sim.t, "E": dam_break_error(sim, self.ref)})
+        self.k += 1
+        if sim.t < t_snap - 1e-9:  # stopped at rest
+            self.log(f"dasph: the flow came to rest at t = {sim.t:.3f} s")
+            self.came_to_rest = True
+            self.phase = "done"
+        elif self.k == len(self.times):
+            self.phase = "done"
+        self.resting = False
+        return self.phase != "done"
+
+    def _step(self, dt_cap, bar):
+        sim = self.sim
+        dt = sim.step(dt_cap)
+        dims = sim.dims
+        sim.check_events()
+        if sim.dims != dims:
+            self.log(f"dasph: hand-over to quasi-3-D at t = {sim.t:.3f} s ({sim.p.n_fluid} particles)")
+        self.tick(sim)
+        self.since_checkpoint += dt
+        bar.update(sim.t, sim.steps, sim.p.n_fluid)
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    _RUN_FIELDS = ("phase", "k", "resting", "came_to_rest", "settle_duration", "errors", "extents", "v0",
+                   "since_checkpoint")
+    _MONITOR_FIELDS = ("rows", "next_t", "next_frame", "peak_speed")
+    _MONITOR_ARRAYS = ("impact_max", "impact_time", "arrivals")
+
+    def write_checkpoint(self, wall):
+        """checkpoint.npz: the simulation's state, this loop's position and every record
+        kept so far (monitor, sensors, frames), plus the resolved input it belongs to."""
+        state = self.sim.state()
+        arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray)}
+        meta = {"format": CHECKPOINT_FORMAT, "resolved": resolved_text(self.sc), "wall_time_s": wall,
+                "sim": {k: v for k, v in state.items() if not isinstance(v, np.ndarray)},
+                "run": {k: getattr(self, k) for k in self._RUN_FIELDS},
+                "monitor": {k: getattr(self.monitor, k) for k in self._MONITOR_FIELDS},
+                "sensors_next_t": self.sensors.next_t, "n_frames": len(self.monitor.frames)}
+        arrays.update({f"monitor_{k}": getattr(self.monitor, k) for k in self._MONITOR_ARRAYS})
+        arrays["sensor_rows"] = np.array(self.sensors.rows, float).reshape(len(self.sensors.rows),
+                                                                           1 + len(self.sensors.s))
+        for j, name in enumerate(("s", "y", "h")):
+            frames = self.monitor.frames
+            arrays[f"frames_{name}"] = np.concatenate([f[j + 1] for f in frames]) if frames else np.zeros(0)
+        arrays["frames_t"] = np.array([f[0] for f in self.monitor.frames], float)
+        arrays["frames_n"] = np.array([len(f[1]) for f in self.monitor.frames], np.int64)
+        write_npz(self.out / CHECKPOINT, meta=np.array(json.dumps(meta, default=_jsonable)), **arrays)
+        self.since_checkpoint = 0.0
+
+    @classmethod
+    def from_checkpoint(cls, sc: Scene, out: Path, log):
+        path = out / CHECKPOINT
+        try:
+            with np.load(path) as z:
+                data = {k: z[k] for k in z.files}
+            meta = json.loads(str(data.pop("meta")))
+        except (OSError, ValueError, KeyError) as exc:
+            raise InputError(path, None, None, f"cannot read the checkpoint ({exc})") from None
+        if meta.get("format") != CHECKPOINT_FORMAT:
+            raise InputError(path, None, None, f"checkpoint format {meta.get('format')} is not {CHECKPOINT_FORMAT}")
+        if meta["resolved"] != resolved_text(sc):
+            raise InputError(path, None, None, "belongs to a different scene than resolved.nml in the same folder")
+        state = dict(meta["sim"])
+        state.update({k: v for k, v in data.items() if k.startswith("p_")})
+        sim = Simulation.from_state(sc, state)
+        run = cls(sc, sim, out, log)
+        for k, v in meta["run"].items():
+            setattr(run, k, v)
+        for k, v in meta["monitor"].items():
+            setattr(run.monitor, k, v)
+        for k in cls._MONITOR_ARRAYS:
+            setattr(run.monitor, k, data[f"monitor_{k}"])
+        run.sensors.next_t = meta["sensors_next_t"]
+        run.sensors.rows = [list(r) for r in data["sensor_rows"]]
+        ends = np.cumsum(data["frames_n"])
+        run.monitor.frames = [(t, *(data[f"frames_{n}"][e - m:e] for n in ("s", "y", "h")))
+                              for t, m, e in zip(data["frames_t"].tolist(), data["frames_n"], ends)]
+        run.wall_before = meta["wall_time_s"]
+        return run
+
+
+def resolved_text(sc: Scene) -> str:
+    """The resolved namelist as write_namelist writes it."""
+    from .config import namelist_text
+    return namelist_text(sc)
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: bool | None = None,
+              resume: bool = False, stop=None, resume_dir: Path | None = None) -> RunResult:
+    """Run a validated scene and write everything into the folder out.
+
+    resume: continue from out/checkpoint.npz (written every &output checkpoint_every
+    simulated seconds and when a run is stopped).  stop: a callable polled between steps
+    (e.g. a StopRequest); when it returns true the run writes a checkpoint and returns
+    with status 'interrupted'.  resume_dir: the folder the resume message names (default
+    out; the free-field companion names its parent's)."""
     out = Path(out)
-    check_writable(out)
-    (out / "snapshots").mkdir(exist_ok=True)
-    write_namelist(sc, out / "resolved.nml")
-    engine.set_threads(sc.numerics.threads)
-
+    resume_dir = out if resume_dir is None else resume_dir
+    stop = stop or (lambda: False)
     wall0 = time.perf_counter()
-    sim = Simulation(sc)
-    log(f"dasph: {sc.scene.title}: {sim.p.n_fluid} particles ({sim.p.n_ghost} ghosts), "
-        f"l0 = {sim.kernel.hs:.4g} m, dims = {sim.dims}")
+    if resume:
+        run = _Run.from_checkpoint(sc, out, log)
+        sim = run.sim
+        log(f"dasph: resuming {sc.scene.title} at t = {sim.t:.6g} s (step {sim.steps}) from {out / CHECKPOINT}")
+    else:
+        sim = Simulation(sc)  # geometry errors stop the run before anything is written
+        try:
+            check_writable(out)
+        except OSError as exc:
+            raise InputError(sc.path, "output", "dir",
+                             f"cannot write the output folder '{out}' ({exc.strerror or exc})") from None
+        write_namelist(sc, out / "resolved.nml")
+        run = _Run(sc, sim, out, log)
+    (out / "snapshots").mkdir(exist_ok=True)
+    remove_temporaries(out)
+    engine.set_threads(sc.numerics.threads)
+    if not resume:
+        log(f"dasph: {sc.scene.title}: {sim.p.n_fluid} particles ({sim.p.n_ghost} ghosts), "
+            f"l0 = {sim.kernel.hs:.4g} m, dims = {sim.dims}")
     log(f"dasph: active terms: {', '.join(sim.active)}")
-    v0 = sim.p.fluid_volume()
-    if sim.dims == 1 and sc.scene.dims == 2:  # a hand-over run: volume per width until then
-        v0 *= sc.release.y_max - sc.release.y_min
-    ref = analytic_reference(sc)
-    times = snapshot_times(sc)
+    every = sc.output.checkpoint_every
     bar = Progress(sim.t, sc.scene.t_end, enabled=progress)
-    sensors = Sensors(sc)
-    monitor = Monitor(sc)
 
-    def tick(s):
-        bar.update(s.t, s.steps, s.p.n_fluid)
-        if s.gate_open:
-            sensors.record(s)
-            monitor.step(s)
-
-    rest = sc.scene.rest_speed
-    stop = (lambda s: monitor.at_rest(s, rest)) if rest > 0 else None
+    def wall():
+        return run.wall_before + time.perf_counter() - wall0
 
     status, failure = "finished", None
-    errors, extents = [], []
-    settle_duration = None
     try:
-        if not sim.gate_open:
-            settle_duration = _settle(sim, tick)
-            log(f"dasph: gate opened after {settle_duration:.3g} s of settling")
-        sensors.record(sim)
-        monitor.step(sim)
-        for k, t_snap in enumerate(times):
-            sim.run_until(t_snap, tick, stop_when=stop)
-            write_npz(out / "snapshots" / f"{k:04d}.npz", **snapshot_arrays(sim))
-            extents.append(extent(sim))
-            if ref is not None and sim.t > 0:
-                errors.append({"t": sim.t, "E": dam_break_error(sim, ref)})
-            if sim.t < t_snap - 1e-9:  # stopped at rest
-                log(f"dasph: the flow came to rest at t = {sim.t:.3f} s")
+        while run.action(bar):
+            if stop():
+                status = "interrupted"
+                run.write_checkpoint(wall())
                 break
+            if every > 0 and run.since_checkpoint >= every:
+                run.write_checkpoint(wall())
     except StepFailure as exc:
         status, failure = "failed", str(exc)
         write_npz(out / "failure.npz", t=np.float64(exc.t),
                   **{k: np.asarray(v) for k, v in exc.bad.items()})
         log(f"dasph: {exc}; offending particles written to {out / 'failure.npz'}")
     bar.close(sim.t, sim.steps, sim.p.n_fluid)
-    wall = time.perf_counter() - wall0
+    summary = _summarise(run, status, failure, wall(), resume_dir)
+    if status == "interrupted":
+        log(f"dasph: interrupted at t = {sim.t:.6g} s (step {sim.steps}); checkpoint written to "
+            f"{out / CHECKPOINT}; completed snapshots are valid. Resume with: dasph run --resume {resume_dir}")
+        return RunResult(out, summary)
+
+    if sc.monitor.free_field and status == "finished":
+        free_out = out / "free_field"
+        free = run_scene(free_field_scene(sc), free_out, progress=progress, log=log, plots=False,
+                         resume=(free_out / CHECKPOINT).is_file() and resume, stop=stop, resume_dir=resume_dir)
+        if free.summary["status"] == "interrupted":
+            run.write_checkpoint(wall())  # the main run is complete; a resume goes on with the free field
+            summary.update(status="interrupted", resume=f"dasph run --resume {resume_dir}")
+            write_json(out / "summary.json", summary)
+            return RunResult(out, summary)
+        ratio = impact_ratio(summary["impact_force"], free.summary.get("impact_force", []))
+        summary["impact_force_ratio"] = ratio
+        atomic_write_text(out / "impact_force.csv", "distance_m,F_per_width_3d_N_per_m,F_per_width_free_field_N_per_m,"
+                          "ratio\n" + "".join(f"{r['distance']:g},{r['F3d']:.6g},{r['Ffree']:.6g},{r['ratio']:.6g}\n"
+                                               for r in ratio))
+        write_json(out / "summary.json", summary)
+        for r in ratio:
+            log(f"dasph:   barrier {r['distance']:5.1f} m past the mouth: F/L 3-D {r['F3d']:10.4g} N/m, "
+                f"free field {r['Ffree']:10.4g} N/m, ratio {r['ratio']:.3f}")
+    if run.monitor.frames:
+        from . import plots as plotmod
+        path = plotmod.animation(sc, out, run.monitor.frames)
+        if path:
+            log(f"dasph: wrote {path}")
+
+    if (sc.output.plots if plots is None else plots):
+        from . import plots as plotmod
+        for path in plotmod.scene_plots(sc, out, sim):
+            log(f"dasph: wrote {path}")
+    if status == "finished":
+        for f in (out / CHECKPOINT, out / "free_field" / CHECKPOINT):
+            f.unlink(missing_ok=True)  # the run is complete: nothing to resume
+    return RunResult(out, summary)
+
+
+def remove_temporaries(out: Path) -> None:
+    """Delete the temporary files (.NAME.XXXX.tmp) of writes a killed run never finished;
+    nothing reads them, and the files under final names are complete."""
+    for folder in (out, out / "snapshots"):
+        for f in folder.glob(".*.tmp"):
+            f.unlink(missing_ok=True)
+
+
+def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
+    """summary.json (and the records so far: sensors.csv, monitor.csv); returns the summary."""
+    sc, sim, out, log = run.sc, run.sim, run.out, run.log
+    sensors, monitor, errors, extents = run.sensors, run.monitor, run.errors, run.extents
     if sensors:
         sensors.write(out / "sensors.csv")
     if monitor.rows:
         atomic_write_text(out / "monitor.csv", monitor.csv_text())
-
-    v1 = sim.p.fluid_volume()
+    v0, v1 = run.v0, sim.p.fluid_volume()
+    rest = sc.scene.rest_speed
     summary = {
         "title": sc.scene.title, "status": status, "failure": failure,
         "dims": sc.scene.dims, "active_terms": sim.active,
@@ -195,19 +405,21 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         "rejected_steps": sim.rejected, "wall_time_s": wall, "t_final": sim.t,
         "initial_volume": v0, "final_volume": v1, "volume_relative_change": (v1 - v0) / v0,
         "smoothing_length_initial": sim.l0, "smoothing_length_final": sim.kernel.hs,
-        "snapshot_times": times, "extent": extents,
+        "snapshot_times": run.times, "extent": extents,
     }
-    if settle_duration is not None:
-        summary["settle_duration_s"] = settle_duration
+    if status == "interrupted":
+        summary["resume"] = f"dasph run --resume {resume_dir}"
+    if run.settle_duration is not None:
+        summary["settle_duration_s"] = run.settle_duration
     if sim.handover_time is not None:
         summary["handover_time_s"] = sim.handover_time
     held = [t.held for t in sim.terms if hasattr(t, "held")]
     if held:
         summary["particles_held_at_basin_edge"] = held[0]
-    if ref is not None:
+    if run.ref is not None:
         summary["analytic"] = sc.scene.analytic
         summary["error_E"] = errors
-    summary["came_to_rest"] = bool(rest > 0 and sim.t < sc.scene.t_end - 1e-9 and status == "finished")
+    summary["came_to_rest"] = bool(run.came_to_rest and status == "finished")
     summary.update(monitor.froude_summary())
     gauges = [{"s": float(g), "t_arrival": None if np.isnan(a) else float(a)}
               for g, a in zip(monitor.gauges, monitor.arrivals)]
@@ -237,29 +449,7 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
             m = "-" if r["model"] is None else f"{r['model']:.3f}"
             d = "-" if r["difference"] is None else f"{r['difference']:+.3f}"
             log(f"dasph:   {r['t']:5.2f}  {r['quantity']:18s}  {r['observed']:12.3f}  {m:>9s}  {d:>14s}")
-
-    if sc.monitor.free_field and status == "finished":
-        free = run_scene(free_field_scene(sc), out / "free_field", progress=progress, log=log, plots=False)
-        ratio = impact_ratio(summary["impact_force"], free.summary.get("impact_force", []))
-        summary["impact_force_ratio"] = ratio
-        atomic_write_text(out / "impact_force.csv", "distance_m,F_per_width_3d_N_per_m,F_per_width_free_field_N_per_m,"
-                          "ratio\n" + "".join(f"{r['distance']:g},{r['F3d']:.6g},{r['Ffree']:.6g},{r['ratio']:.6g}\n"
-                                               for r in ratio))
-        write_json(out / "summary.json", summary)
-        for r in ratio:
-            log(f"dasph:   barrier {r['distance']:5.1f} m past the mouth: F/L 3-D {r['F3d']:10.4g} N/m, "
-                f"free field {r['Ffree']:10.4g} N/m, ratio {r['ratio']:.3f}")
-    if monitor.frames:
-        from . import plots as plotmod
-        path = plotmod.animation(sc, out, monitor.frames)
-        if path:
-            log(f"dasph: wrote {path}")
-
-    if (sc.output.plots if plots is None else plots):
-        from . import plots as plotmod
-        for path in plotmod.scene_plots(sc, out, sim):
-            log(f"dasph: wrote {path}")
-    return RunResult(out, summary)
+    return summary
 
 
 def free_field_scene(sc: Scene) -> Scene:

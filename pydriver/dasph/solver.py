@@ -236,6 +236,11 @@ class Simulation:
         self.neighbours_and_depth()
         self.bed_state()
         dt_stable = self.stable_dt()
+        if dt_stable < self.dt_min:
+            bad = self._fast_particles()
+            raise StepFailure(f"the stable time step {dt_stable:.3g} s fell below dt_min = {self.dt_min:g} s at "
+                              f"t = {self.t:.6g} s ({len(bad['index'])} particles faster than cfl l / dt_min = "
+                              f"{self.cfl * self.kernel.hs / self.dt_min:.3g} m/s)", self.t, bad)
         dt = min(dt_stable, dt_cap)
         for t in self._hooks["prepare"]:
             t.prepare(self)
@@ -250,8 +255,8 @@ class Simulation:
             dt_stable = dt
             if dt < self.dt_min:
                 bad = self._nonfinite_particles(dt * 2)
-                raise StepFailure(f"time step fell below dt_min = {self.dt_min:g} s at t = {self.t:.6g} s "
-                                  f"({len(bad['index'])} particles went non-finite)", self.t, bad)
+                raise StepFailure(f"a step halved to {dt:.3g} s, below dt_min = {self.dt_min:g} s, still made "
+                                  f"{len(bad['index'])} particles non-finite at t = {self.t:.6g} s", self.t, bad)
         # growth is limited relative to the stable step, not to a step shortened for output
         self.dt_prev = dt_stable if dt == dt_cap and dt_cap < dt_stable else dt
         self.t += dt
@@ -273,14 +278,67 @@ class Simulation:
         self.p.reorder_fluid(np.argsort(cells, kind="stable"))
 
     def _nonfinite_particles(self, dt):
-        """State of the particles a failed step made non-finite (before the step)."""
+        """State (before the step) of the particles a failed step made non-finite."""
         p, nf = self.p, self.p.n_fluid
         self._advance(dt)
         bad = ~(np.isfinite(p.x[:nf]) & np.isfinite(p.u[:nf]) & np.isfinite(p.v[:nf]) & np.isfinite(p.y[:nf]))
         self._restore()
-        idx = np.flatnonzero(bad)
-        return {"index": idx, "s": p.x[idx].copy(), "y": p.y[idx].copy(), "u": p.u[idx].copy(),
-                "v": p.v[idx].copy(), "h": p.h[idx].copy(), "V": p.vol[idx].copy(), "dt": dt}
+        return self._particle_state(np.flatnonzero(bad), dt)
+
+    def _fast_particles(self):
+        """Particles whose signal speed |U| + sqrt(k g_n h) alone needs a step below dt_min
+        (all of them if a term's own limit is the cause)."""
+        p, nf = self.p, self.p.n_fluid
+        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
+        with np.errstate(invalid="ignore"):
+            c = np.hypot(p.u[:nf], p.v[:nf]) + np.sqrt(k * np.maximum(self.gn, 0.0) * p.h[:nf])
+        idx = np.flatnonzero(~(self.cfl * self.kernel.hs / c >= self.dt_min))
+        return self._particle_state(idx if len(idx) else np.arange(nf), self.dt_min)
+
+    def _particle_state(self, idx, dt):
+        p = self.p
+        return {"index": idx, "ident": p.ident[idx].copy(), "s": p.x[idx].copy(), "y": p.y[idx].copy(),
+                "u": p.u[idx].copy(), "v": p.v[idx].copy(), "h": p.h[idx].copy(), "V": p.vol[idx].copy(),
+                "dt": dt}
+
+    # -- checkpoints -------------------------------------------------------------------------------
+    # term state that outlives a step (everything else a term holds is recomputed every step)
+    _TERM_STATE = {"walls": ("pending",), "periodic_sides": ("wrapped",), "basin_edge": ("held",)}
+    _SCALARS = ("t", "steps", "rejected", "dt_prev", "dims", "B", "gate_open", "handover_pending",
+                "handover_time", "l0")
+
+    def state(self) -> dict:
+        """Everything needed to continue this run bit for bit, between two steps: the
+        particle arrays, the clock and step history, the smoothing length, the phase
+        (dims, gate, hand-over) and the terms' counters.  Arrays are copies."""
+        from .scene import STATE_ARRAYS
+        p = self.p
+        out = {f"p_{name}": np.array(getattr(p, name)) for name in STATE_ARRAYS}
+        out.update(p_n_fluid=p.n_fluid, p_spacing=p.spacing, p_v_initial=p.v_initial, p_h_initial=p.h_initial,
+                   hs=self.kernel.hs, active=list(self.active))
+        out.update({k: getattr(self, k) for k in self._SCALARS})
+        out["terms"] = {t.name: {a: getattr(t, a) for a in self._TERM_STATE.get(t.name, ())} for t in self.terms}
+        return out
+
+    @classmethod
+    def from_state(cls, sc: Scene, state: dict) -> "Simulation":
+        """The simulation `state()` described, for the same scene."""
+        from .scene import STATE_ARRAYS
+        arrays = {name: np.array(state[f"p_{name}"]) for name in STATE_ARRAYS}
+        p = Particles(n_fluid=int(state["p_n_fluid"]), spacing=float(state["p_spacing"]),
+                      v_initial=float(state["p_v_initial"]), h_initial=float(state["p_h_initial"]), **arrays)
+        sim = cls(sc, p, initialise=False)
+        if state["dims"] != sim.dims:  # past the hand-over: the 2-D phase's terms
+            sim.terms = assemble_terms(sc, sim.bed, int(state["dims"]))
+            sim.replace_particles(p)
+        for k in cls._SCALARS:
+            setattr(sim, k, state[k])
+        sim.kernel = engine.Kernel(sc.numerics.kernel, sim.dims, float(state["hs"]))
+        sim.active = list(state["active"])
+        for t in sim.terms:
+            for a, v in state["terms"].get(t.name, {}).items():
+                setattr(t, a, v)
+        return sim
 
     # -- events ------------------------------------------------------------------------------------
     def open_gate(self):
