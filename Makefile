@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 DEPS := meson-python meson ninja numpy scipy matplotlib f90nml pytest pillow psutil "dask[distributed]"
 
-.PHONY: setup test run run-full bench accuracy docs clean
+.PHONY: setup test run run-full bench accuracy stress docs clean
 
 $(VENV)/.deps: pyproject.toml Makefile
 	@command -v gfortran >/dev/null 2>&1 || { \
@@ -43,6 +43,10 @@ run-full: setup
 
 accuracy: setup
 	$(PY) benchmarks/accuracy_cost.py
+
+# the numerical stress cases, finer and longer than in the test suite (about 2 minutes)
+stress: setup
+	$(PY) benchmarks/stress.py --scale full --json benchmarks/results/stress.json
 
 bench: setup
 	$(PY) benchmarks/run_all.py

@@ -380,6 +380,66 @@ class Simulation:
         rho = self.sc.material.rho
         return float(0.5 * rho * np.sum(p.vol[:nf] * (p.u[:nf] ** 2 + p.v[:nf] ** 2)))
 
+    def energy(self) -> dict:
+        """Energy of the fluid at the current positions (J; J/m in a quasi-2-D phase):
+        kinetic 0.5 rho V |U|^2, potential rho V g z_b(s) of the bed under each particle
+        (z_b = 0 at s = 0) and internal 0.5 rho g cos(theta) V h, the potential of the
+        column above the bed (h from a fresh depth sum, so nothing of the step state is
+        touched).  On a plane the frictionless equations conserve their sum; where the
+        slope varies the pressure -g_n grad h has no potential and the sum changes by
+        0.5 rho V h dg_n along each path (docs/physics.md)."""
+        p, nf = self.p, self.p.n_fluid
+        rho, g = self.sc.material.rho, self.g
+        n_all = self.n_all
+        n = p.n
+        for t in self._hooks["copies"]:
+            n = p.n + t.make_copies(self)
+        self.n_all = n
+        nb = engine.Neighbours()
+        nb.build(self.all_particles("x"), self.all_particles("y"), nf, self.kernel.support)
+        h = np.zeros(nf)
+        engine.depth_sum(nb, self.all_particles("vol"), self.kernel, h, nt=nf)
+        self.n_all = n_all
+        sin_t, cos_t = np.zeros(nf), np.zeros(nf)
+        b = self.bed
+        engine._core.bed_slope(p.x[:nf], b.tab_s0, b.tab_ds, b.theta_tab, sin_t, cos_t, n=nf)
+        V = p.vol[:nf]
+        return {"kinetic": self.kinetic_energy(),
+                "potential": float(rho * g * np.sum(V * self._bed_elevation(p.x[:nf]))),
+                "internal": float(0.5 * rho * g * np.sum(cos_t * V * h))}
+
+    def _bed_elevation(self, s) -> np.ndarray:
+        """z_b(s) = -int_0^s sin(theta) ds for the slope the core uses (its table, theta
+        linear between nodes, clamped beyond the ends), integrated in closed form:
+        over a length L on which theta grows by d from a, the drop is
+        L sin(a + d/2) sinc(d/2)."""
+        b = self.bed
+        s = np.asarray(s, float)
+        th = b.theta_tab
+        if len(th) == 1:
+            return -math.sin(th[0]) * s
+
+        def drop(a, d, length):
+            return length * np.sin(a + 0.5 * d) * np.sinc(0.5 * d / math.pi)
+
+        if not hasattr(self, "_z_nodes"):
+            z = np.concatenate([[0.0], -np.cumsum(drop(th[:-1], np.diff(th), b.tab_ds))])
+            z0 = self._z_at(0.0, z, drop)
+            self._z_nodes = z - z0
+        return self._z_at(s, self._z_nodes, drop)
+
+    def _z_at(self, s, z_nodes, drop):
+        b = self.bed
+        th = b.theta_tab
+        t = (np.asarray(s, float) - b.tab_s0) / b.tab_ds
+        k = np.clip(np.floor(t).astype(int), 0, len(th) - 2)
+        frac = np.clip(t - k, 0.0, 1.0)
+        d = th[k + 1] - th[k]
+        z = z_nodes[k] - drop(th[k], d * frac, frac * b.tab_ds)
+        lo, hi = t < 0, t > len(th) - 1
+        z = np.where(lo, z_nodes[0] - math.sin(th[0]) * t * b.tab_ds, z)
+        return np.where(hi, z_nodes[-1] - math.sin(th[-1]) * (t - len(th) + 1) * b.tab_ds, z)
+
     def depth_at(self, s, y=None) -> np.ndarray:
         """Kernel-sum depth of the fluid at points (s, y) (m)."""
         p, nf = self.p, self.p.n_fluid
