@@ -1,0 +1,358 @@
+"""Where the time of one 2-D step at 1e5 particles goes, and how far the pair
+loops are from the machine's limits.
+
+1. Each phase of `Simulation.step` timed on its own, with the arguments the
+   solver uses (neighbour search split into binning, the counting pass and the
+   filling pass; depth sum; depth-gradient sum; the per-particle updates; the
+   re-sort by cell done every 25 steps), 1 and 2 threads, minimum of repeats.
+   What the phases do not account for is the Python glue.
+2. cProfile of a few steps (the Python side).
+3. Machine limits measured here: memory copy bandwidth and dgemm rate (one
+   thread), against which the pair loops' arithmetic and traffic are set, plus
+   a look at the compiled pair loop (objdump) when the build folder is there.
+
+Writes benchmarks/results/profile.json.
+Usage: python benchmarks/bench_profile.py [--n N]
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: the dgemm peak of one core
+
+import argparse
+import cProfile
+import io
+import json
+import pstats
+import re
+import subprocess
+import time
+from pathlib import Path
+
+from bench_common import (QUIET, ROOT, LoadMonitor, best_of, markdown_table, plane_scene, rewind, say, snapshot,
+                          write_record)
+
+# Floating-point operations per neighbour-list entry, counted from fortran/kernel_sums.f90 and
+# kernels.f90 (sub, mul, add, fma as 1 each; sqrt and division listed apart).
+FLOPS = {"depth_sum": {"flops": 13, "sqrt": 1, "div": 0},
+         "depth_gradient_sum": {"flops": 17, "sqrt": 1, "div": 1}}
+
+
+def machine_limits() -> dict:
+    import numpy as np
+    out = {}
+    a = np.ones(32 * 2**20)  # 256 MiB
+    b = np.empty_like(a)
+    t, _ = best_of(lambda: np.copyto(b, a), 5)
+    out["copy_GBps"] = 2 * a.nbytes / t / 1e9  # read + write counted, write-allocate not
+    t, _ = best_of(lambda: a.sum(), 5)
+    out["read_sum_GBps"] = a.nbytes / t / 1e9
+    del a, b
+    m = 2000
+    x, y = np.random.default_rng(0).random((2, m, m))
+    t, _ = best_of(lambda: x @ y, 5)
+    out["dgemm_GFLOPs_1thread"] = 2 * m**3 / t / 1e9
+    return out
+
+
+def candidate_checks(nb) -> int:
+    """Distance tests of one neighbour-search pass: every particle against every
+    particle of the 3x3 (2-D) or 3 (1-D) cells around its own."""
+    import numpy as np
+    counts = np.diff(nb.cell_start).reshape(nb.ncy, nb.ncx)
+    pad = np.pad(counts, 1)
+    box = sum(pad[1 + dy: 1 + dy + nb.ncy, 1 + dx: 1 + dx + nb.ncx]
+              for dy in (-1, 0, 1) for dx in (-1, 0, 1))
+    cells = nb.cell_of[: nb.nt] - 1
+    return int(box.ravel()[cells].sum())
+
+
+def phases(sim, snap, repeats: int) -> dict:
+    """Seconds of each phase of one step (minimum over repeats)."""
+    import numpy as np
+    from dasph import _core, engine
+    p, nb, kern = sim.p, sim.nb, sim.kernel
+    nf = p.n_fluid
+    x, y, vol = sim.all_particles("x"), sim.all_particles("y"), sim.all_particles("vol")
+    grad = [t for t in sim.terms if "prepare" in t.hooks]
+
+    no_room = np.zeros(0, np.int32)
+
+    def count_pass():  # with no room for the lists the core only counts them
+        nb.bin(x, y, kern.support)
+        return _core.neighbour_list(x, y, nb.xmin, nb.ymin, nb.cs, nb.ncx, nb.ncy, nb.cell_start,
+                                    nb.cell_members, kern.support, nb.nstart, no_room, nt=p.n, n=nb.n, cap=0)
+
+    dt = sim.stable_dt()
+    out = {}
+    rewind(sim, snap)
+    sim.neighbours_and_depth()
+    sim.bed_state()
+    tests = {
+        "binning (build_cells)": lambda: nb.bin(x, y, kern.support),
+        "neighbour search, whole": lambda: nb.build(x, y, p.n, kern.support),
+        "depth sum": lambda: engine.depth_sum(nb, vol, kern, p.h, nt=nf),
+        "depth-gradient sum": lambda: [t.prepare(sim) for t in grad],
+        "bed state (g cos theta)": sim.bed_state,
+        "time-step limit": sim.stable_dt,
+        "save state for a retry": sim._save,
+        "gravity, pressure, velocity, position updates": lambda: (sim._advance(dt), sim._restore()),
+        "restore (only to repeat the update)": sim._restore,
+        "finite check": sim._finite,
+        "smoothing length": sim.smoothing_length,
+    }
+    try:
+        count_pass()
+        tests["neighbour search, counting pass (incl. binning)"] = count_pass
+    except Exception as exc:  # the core's argument list may change; the rest still stands
+        out["count_pass_error"] = str(exc)
+    for name, fn in tests.items():
+        out[name] = best_of(fn, repeats)[0]
+        nb.build(x, y, p.n, kern.support)  # leave the lists whole for the next phase
+    out["gravity, pressure, velocity, position updates"] -= out["restore (only to repeat the update)"]
+    del out["restore (only to repeat the update)"]
+
+    def resort():
+        rewind(sim, snap)
+        t0 = time.perf_counter()
+        sim.sort_by_cell()
+        return time.perf_counter() - t0
+    sim.neighbours_and_depth()
+    out["re-sort by cell (1/25 steps, amortised)"] = min(resort() for _ in range(repeats)) / sim.reorder_every
+    rewind(sim, snap)
+    out["whole step"] = best_of(lambda: (rewind(sim, snap), sim.step()), repeats)[0]
+    t_rewind = best_of(lambda: rewind(sim, snap), repeats)[0]
+    out["whole step"] -= t_rewind
+    return out
+
+
+def python_profile(sim, snap, steps=5) -> list[dict]:
+    rewind(sim, snap)
+    pr = cProfile.Profile()
+    pr.enable()
+    for _ in range(steps):
+        sim.step()
+    pr.disable()
+    st = pstats.Stats(pr, stream=io.StringIO())
+    rows = []
+    for (file, line, fn), (cc, nc, tt, ct, _) in st.stats.items():
+        rows.append({"function": f"{Path(file).name}:{line}({fn})" if file != "~" else fn,
+                     "calls_per_step": nc / steps, "tottime_ms_per_step": 1e3 * tt / steps,
+                     "cumtime_ms_per_step": 1e3 * ct / steps})
+    rows.sort(key=lambda r: -r["tottime_ms_per_step"])
+    total_calls = sum(r["calls_per_step"] for r in rows)
+    return rows[:15], total_calls
+
+
+def baseline_phases(sim, snap, repeats: int = 3) -> dict:
+    """Seconds of the baseline's pieces on the same particles."""
+    from bench_common import baseline_module
+    bl = baseline_module()
+    rewind(sim, snap)
+    st, pm = bl.from_simulation(sim)
+    pr = bl.Pairs(st.x, st.y, st.hs, pm.dims)
+    out = {"k-d tree pairs (query_pairs) and separations": best_of(lambda: bl.Pairs(st.x, st.y, st.hs, pm.dims),
+                                                                   repeats)[0],
+           "depth sum (bincount)": best_of(lambda: bl.depth(pr, st.vol), repeats)[0],
+           "depth-gradient sum (bincount)": best_of(lambda: bl.depth_gradient(pr, st.vol), repeats)[0]}
+    out["whole step"] = best_of(lambda: bl.step(st, pm), repeats)[0]
+    out["unordered pairs"] = len(pr.i)
+    return out
+
+
+def contention(sim, snap, seconds_per_case: float = 2.0) -> dict:
+    """Step time with 1 and 2 threads while one busy process of ours holds a core
+    (what a shared machine does to the OpenMP barriers)."""
+    import sys
+    from dasph import engine
+    out = {}
+    hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time() + 60\nwhile time.time() < t: pass"])
+    try:
+        time.sleep(0.3)
+        for th in (1, 2):
+            engine.set_threads(th)
+            times = []
+            t_end = time.perf_counter() + seconds_per_case
+            while time.perf_counter() < t_end or len(times) < 3:
+                rewind(sim, snap)
+                t0 = time.perf_counter()
+                sim.step()
+                times.append(time.perf_counter() - t0)
+            out[f"t{th}_s"] = min(times)
+            out[f"t{th}_median_s"] = sorted(times)[len(times) // 2]
+    finally:
+        hog.kill()
+        hog.wait()
+        engine.set_threads(1)
+    return out
+
+
+def scene_profile(name: str, steps: int = 300) -> dict:
+    """cProfile of a small shipped scene (many terms, few particles), one thread."""
+    from dasph import engine
+    from dasph.config import load_scene
+    from dasph.solver import Simulation
+    engine.set_threads(1)
+    sim = Simulation(load_scene(ROOT / "inputs" / f"{name}.nml"))
+    for _ in range(10):
+        sim.step()
+    pr = cProfile.Profile()
+    t0 = time.perf_counter()
+    pr.enable()
+    for _ in range(steps):
+        sim.step()
+    pr.disable()
+    wall = time.perf_counter() - t0
+    st = pstats.Stats(pr, stream=io.StringIO())
+    rows = []
+    for (file, line, fn), (cc, nc, tt, ct, _) in st.stats.items():
+        rows.append({"function": f"{Path(file).name}:{line}({fn})" if file != "~" else fn,
+                     "calls_per_step": nc / steps, "tottime_ms_per_step": 1e3 * tt / steps,
+                     "cumtime_ms_per_step": 1e3 * ct / steps})
+    rows.sort(key=lambda r: -r["tottime_ms_per_step"])
+    # the core's calls run inside the engine.py wrappers and the solver/terms functions that
+    # call _core directly; everything in other files is pure Python or NumPy
+    own_core_files = sum(r["tottime_ms_per_step"] for r in rows if r["function"].startswith(("engine.py",)))
+    return {"scene": name, "fluid": sim.p.n_fluid, "ghosts": sim.p.n_ghost, "copies": sim.n_all - sim.p.n,
+            "pairs": sim.nb.ntot, "ms_per_step_profiled": 1e3 * wall / steps,
+            "python_calls_per_step": sum(r["calls_per_step"] for r in rows),
+            "ms_in_engine_wrappers": own_core_files, "top": rows[:12]}
+
+
+def loop_inspection() -> dict:
+    """Calls and vector registers in the compiled pair loops (objdump of the build's object)."""
+    objs = list((ROOT / "build").glob("*/_core*.so.p/fortran_kernel_sums.f90.o"))
+    if not objs:
+        return {"available": False}
+    try:
+        asm = subprocess.run(["objdump", "-dr", "--no-show-raw-insn", str(objs[0])], capture_output=True,
+                             text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return {"available": False}
+    out = {"available": True, "object": str(objs[0].relative_to(ROOT))}
+    m = re.search(r"<__kernel_sums_MOD_depth_sum\._omp_fn\.0>:(.*?)(\n\n|\Z)", asm, re.S)
+    body = m.group(1) if m else ""
+    out["depth_sum_calls_to_depth_weight"] = len(re.findall(r"R_X86_64_PLT32\s+__kernels_MOD_depth_weight", body))
+    out["depth_sum_scalar_sqrt"] = len(re.findall(r"\bsqrtsd\b", body))
+    out["depth_sum_packed_sqrt"] = len(re.findall(r"\bvsqrtpd\b|\bsqrtpd\b", body))
+    out["kernel_sums_ymm_zmm_instructions"] = len(re.findall(r"%[yz]mm\d", asm))
+    cc = ROOT / "build"
+    for f in cc.glob("*/compile_commands.json"):
+        try:
+            for entry in json.loads(f.read_text()):
+                if entry.get("file", "").endswith("kernel_sums.f90"):
+                    flags = [w for w in entry["command"].split() if w.startswith(("-O", "-f", "-m"))]
+                    out["compile_flags"] = " ".join(flags)
+        except (OSError, ValueError):
+            pass
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100_000)
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args(argv)
+    from dasph import engine
+    from dasph.solver import Simulation
+
+    limits = machine_limits()
+    engine.set_threads(1)
+    sim = Simulation(plane_scene(2, args.n, 4.0))
+    sim.step()
+    sim.step()
+    snap = snapshot(sim)
+    ph, disturbed = {}, {}
+    with LoadMonitor() as load:
+        for th in (1, 2):
+            engine.set_threads(th)
+            for _ in range(3):  # a pass disturbed by other processes is done again
+                with LoadMonitor() as m:
+                    r = phases(sim, snap, args.repeats)
+                old = ph.get(th)
+                ph[th] = r if old is None else {k: min(v, old[k]) if isinstance(v, float) else v
+                                               for k, v in r.items()}
+                disturbed[th] = m.result.get("other_cores", 0.0) >= QUIET
+                if not disturbed[th]:
+                    break
+    engine.set_threads(1)
+    rewind(sim, snap)
+    sim.neighbours_and_depth()
+    nb = sim.nb
+    pairs = nb.ntot
+    cand = candidate_checks(nb)
+    prof, calls = python_profile(sim, snap)
+    base = baseline_phases(sim, snap)
+    again = machine_limits()  # the host's other guests vary; keep the better of two measurements
+    limits = {k: max(v, again[k]) for k, v in limits.items()}
+    hog = contention(sim, snap)
+    small = scene_profile("lab_sand")
+
+    names = [k for k in ph[1] if k not in ("whole step", "count_pass_error")]
+    split = {"binning (build_cells)", "neighbour search, counting pass (incl. binning)"}
+    accounted = {th: sum(ph[th][k] for k in names if k not in split) for th in (1, 2)}
+    rows = []
+    for k in names:
+        rows.append({"phase": k, "ms_1t": 1e3 * ph[1][k], "ms_2t": 1e3 * ph[2][k],
+                     "share_1t": 100 * ph[1][k] / ph[1]["whole step"],
+                     "speedup": ph[1][k] / ph[2][k] if ph[2][k] > 0 else None})
+    for th in (1, 2):
+        ph[th]["Python glue (whole step minus phases)"] = ph[th]["whole step"] - accounted[th]
+    for k in ("Python glue (whole step minus phases)", "whole step"):
+        rows.append({"phase": k, "ms_1t": 1e3 * ph[1][k], "ms_2t": 1e3 * ph[2][k],
+                     "share_1t": 100 * ph[1][k] / ph[1]["whole step"], "speedup": ph[1][k] / ph[2][k]})
+    cols = [("phase", "phase", ""), ("ms_1t", "ms (1 thr)", ".2f"), ("share_1t", "% of step", ".1f"),
+            ("ms_2t", "ms (2 thr)", ".2f"), ("speedup", "1->2 thr", ".2f")]
+    say(markdown_table(rows, cols))
+
+    # pair-loop efficiency against the measured machine limits (one thread)
+    loops = {}
+    for key, phase in (("depth_sum", "depth sum"), ("depth_gradient_sum", "depth-gradient sum")):
+        t = ph[1][phase]
+        f = FLOPS[key]
+        ns = 1e9 * t / pairs
+        gflops = f["flops"] * pairs / t / 1e9
+        loops[key] = {"ns_per_pair": ns, "GFLOPs": gflops, "flops_per_pair": f,
+                      "share_of_dgemm": gflops / limits["dgemm_GFLOPs_1thread"],
+                      "index_stream_GBps": 4 * pairs / t / 1e9,
+                      "share_of_copy_bandwidth_index_only": 4 * pairs / t / 1e9 / limits["copy_GBps"],
+                      "share_of_copy_bandwidth_if_all_28B_from_memory": 28 * pairs / t / 1e9 / limits["copy_GBps"],
+                      "memory_bound_ms_index_only": 1e3 * 4 * pairs / (limits["copy_GBps"] * 1e9)}
+    t_count = ph[1].get("neighbour search, counting pass (incl. binning)", float("nan"))
+    t_fill = ph[1]["neighbour search, whole"] - t_count
+    search = {"pairs": pairs, "candidate_checks_per_pass": cand, "hit_ratio": pairs / cand,
+              "passes": 2, "ns_per_candidate_check": 1e9 * ph[1]["neighbour search, whole"] / (2 * cand),
+              "fill_pass_ms": 1e3 * t_fill}
+    asm = loop_inspection()
+    say(f"pairs {pairs:,} ({pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
+        f"per pass (hit ratio {search['hit_ratio']:.2f}), 2 passes, {search['ns_per_candidate_check']:.2f} ns per test")
+    for key, d in loops.items():
+        say(f"{key}: {d['ns_per_pair']:.2f} ns/pair, {d['GFLOPs']:.2f} GFLOP/s = {100 * d['share_of_dgemm']:.1f} % of "
+            f"dgemm ({limits['dgemm_GFLOPs_1thread']:.1f}); index stream {d['index_stream_GBps']:.2f} GB/s = "
+            f"{100 * d['share_of_copy_bandwidth_index_only']:.1f} % of copy bandwidth ({limits['copy_GBps']:.1f} GB/s)")
+    say(f"compiled pair loop: {asm}")
+    say("Python side (cProfile, per step):")
+    say(markdown_table(prof[:10], [("function", "function", ""), ("calls_per_step", "calls", ".0f"),
+                                   ("tottime_ms_per_step", "own ms", ".2f"), ("cumtime_ms_per_step", "cum ms", ".2f")]))
+    say("baseline on the same particles (ms): " + ", ".join(
+        f"{k} {1e3 * v:.1f}" for k, v in base.items() if k != "unordered pairs"))
+    say(f"with one core held by a busy process: {1e3 * hog['t1_s']:.1f} ms per step on 1 thread, "
+        f"{1e3 * hog['t2_s']:.1f} ms on 2 threads (min; medians {1e3 * hog['t1_median_s']:.1f}, "
+        f"{1e3 * hog['t2_median_s']:.1f})")
+    say(f"lab_sand ({small['fluid']} fluid, {small['ghosts']} ghosts, {small['copies']} copies, {small['pairs']:,} "
+        f"pairs): {small['ms_per_step_profiled']:.2f} ms per step under cProfile, "
+        f"{small['python_calls_per_step']:.0f} Python calls per step, "
+        f"{small['ms_in_engine_wrappers']:.2f} ms in the engine.py wrappers of the pair loops")
+    say(markdown_table(small["top"][:10], [("function", "function", ""), ("calls_per_step", "calls", ".0f"),
+                                           ("tottime_ms_per_step", "own ms", ".3f"),
+                                           ("cumtime_ms_per_step", "cum ms", ".3f")]))
+    write_record("profile", {"N": sim.p.n_fluid, "dims": 2, "B": 4.0, "phases_s": ph, "rows": rows,
+                             "machine_limits": limits, "pair_loops": loops, "neighbour_search": search,
+                             "compiled_loop": asm, "cprofile_top": prof, "python_calls_per_step": calls,
+                             "load": load.result, "disturbed": disturbed,
+                             "contention": hog, "small_scene": small, "baseline_phases_s": base})
+
+
+if __name__ == "__main__":
+    main()
