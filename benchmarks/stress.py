@@ -23,6 +23,15 @@ work for part of it; that is bounded by the slope budget sum rho V g |d sin(thet
 over the steps that crossed one, which the check adds to the tolerance (it vanishes on a
 plane and is first order in the step where the slope jumps).
 
+Known instability (usgs_head_box_settling): a Voellmy mass on a slope steeper than its
+mobilised friction, leaning on a closed gate, slumps toward it; a wave about 1.5 smoothing
+lengths long then grows exponentially (7.4 m/s after 1 s at cfl 0.1 and 752 particles;
+0.58 m/s at cfl 0.05, 0.39 m/s and decaying at cfl 0.025, where the slump is physical).  The
+explicit update (U* = U + dt a(x), x += dt (U + U*)/2) multiplies the energy of an oscillation
+of frequency omega by 1 + (omega dt)^2 / 2 per step, a gain rate 0.5 omega (omega dt) that at
+fixed cfl grows as 1/l with resolution; Coulomb friction on a moving mass is a constant force
+and does not damp it.  The case is kept in the suite as an expected failure.
+
 `tests/test_stress.py` runs every case coarse (scale 'quick', well under a minute);
 `python benchmarks/stress.py` (`make stress`) runs finer and longer versions ('full')
 and prints the measurements; `--json FILE` stores them.
@@ -58,6 +67,7 @@ class Case:
     setup: callable = None        # sim -> None, after construction
     gate_at: float | None = None  # the gate opens at this time (the clock restarts at 0 there)
     files: dict = field(default_factory=dict)  # release files to write: name -> text
+    known_unstable: str = ""      # a measured instability this case exposes (reported, not hidden)
 
 
 def _plane(slope, length=4000.0):
@@ -153,6 +163,21 @@ def cases(scale: str = "quick") -> list[Case]:
                         "spacing": 0.02 / f},
             "boundaries": {"back_wall": True, "gate": True, "settle_time": 0.3, "periodic_sides": True},
             "numerics": {"B": 4.0}}, 1.0 * T, gate_at=0.3, frictionless=rheology == "frictionless"))
+    # the USGS head box (10.5 m^3, phi_eff = 18 deg on 31 deg, r_u = 0.6) leaning on its closed gate,
+    # quasi-2-D at the scene's spacing: the initial surface (17 deg) is gentler than the
+    # equilibrium one, so the mass slumps toward the gate (physically at a few tenths of a m/s)
+    out_usgs = Case("usgs_head_box_settling", {
+        "scene": {"dims": 1, "t_end": 0.01}, "material": {"rheology": "voellmy", "rho": 2000.0,
+                                                         "phi_bed": [39.0], "r_u": 0.6, "xi": 500.0},
+        "topography": {"seg_length": [100.0], "seg_slope": [31.0], "s_start": -4.7},
+        "release": {"s_min": -4.7, "s_max": 0.0, "depth": 1.63, "depth_gradient": 0.217,
+                    "spacing": 0.00625 / f},
+        "boundaries": {"back_wall": True, "gate": True, "settle_time": 1.0},
+        "numerics": {"B": 10.0}}, 0.01, frictionless=False, gate_at=1.0,
+        known_unstable="a kernel-scale wave (about 1.5 l long) grows while the mass compacts against the gate: "
+                       "up to 7.4 m/s at cfl 0.1 (0.39 m/s at cfl 0.025), the explicit update's energy gain "
+                       "left undamped by Coulomb friction")
+    add(out_usgs)
     # large volumes with many particles: 2-D, 100 m x 50 m x 20 m (1e5 m^3)
     n_side = 70 * f
     add(Case("large_volume_2d", {
@@ -266,7 +291,8 @@ def run_case(case: Case, workdir: Path, samples: int = 40) -> dict:
             "max_displacement_m": moved, "h_min_m": track["h_min"], "h_below_floor": track["h_below_floor"],
             "h_over_floor_min": track["floor_ratio"],
             "seam_crossings_per_particle": None if wrapped is None else wrapped / nf,
-            "frictionless": case.frictionless, "at_rest": case.at_rest}
+            "u_max_m_s": float(np.abs(sim.p.u[:nf]).max()),
+            "frictionless": case.frictionless, "at_rest": case.at_rest, "known_unstable": case.known_unstable}
 
 
 def verdict(case: Case, m: dict) -> list[str]:
@@ -302,7 +328,10 @@ def main():
                 continue
             m = run_case(case, Path(tmp))
             bad = verdict(case, m)
-            failed += bool(bad)
+            if case.known_unstable:  # reported, and not counted until it is fixed
+                bad = [f"KNOWN INSTABILITY: {'; '.join(bad)}"] if bad else ["known instability no longer seen"]
+            else:
+                failed += bool(bad)
             rows.append({**m, "failures": bad})
             print(f"{case.name:28s} {m['particles']:7d} {m['steps']:6d} {m['rejected']:4d} "
                   f"{m['volume_relative_change']:9.1e} {m['energy_growth']:9.2e} {m['energy_final']:9.2e} "
@@ -310,7 +339,8 @@ def main():
                   f"{m['max_displacement_m']:9.2e} {m['wall_s']:8.2f}  {'; '.join(bad) or 'ok'}", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"scale": args.scale, "rows": rows}, indent=2) + "\n")
-    print(f"{len(rows) - failed} of {len(rows)} cases passed")
+    known = sum(1 for r in rows if r["known_unstable"])
+    print(f"{len(rows) - known - failed} of {len(rows) - known} cases passed; {known} known instability reported")
     return 1 if failed else 0
 
 
