@@ -44,7 +44,7 @@ run-full: setup
 accuracy: setup
 	$(PY) benchmarks/accuracy_cost.py
 
-# the numerical stress cases, finer and longer than in the test suite (about 2 minutes)
+# the numerical stress cases, finer and longer than in the test suite (about a minute)
 stress: setup
 	$(PY) benchmarks/stress.py --scale full --json benchmarks/results/stress.json
 
