@@ -150,6 +150,7 @@ class _Run:
             self.v0 *= sc.release.y_max - sc.release.y_min
         self.since_checkpoint = 0.0
         self.wall_before = 0.0           # wall time of the sessions before a resume
+        self.resolved = resolved_text(sc)  # what a checkpoint belongs to
 
     # -- the loop ------------------------------------------------------------------------------
     def tick(self, sim):
@@ -226,7 +227,7 @@ class _Run:
         kept so far (monitor, sensors, frames), plus the resolved input it belongs to."""
         state = self.sim.state()
         arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray)}
-        meta = {"format": CHECKPOINT_FORMAT, "resolved": resolved_text(self.sc), "wall_time_s": wall,
+        meta = {"format": CHECKPOINT_FORMAT, "resolved": self.resolved, "wall_time_s": wall,
                 "sim": {k: v for k, v in state.items() if not isinstance(v, np.ndarray)},
                 "run": {k: getattr(self, k) for k in self._RUN_FIELDS},
                 "monitor": {k: getattr(self.monitor, k) for k in self._MONITOR_FIELDS},
