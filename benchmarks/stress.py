@@ -178,6 +178,10 @@ def cases(scale: str = "quick") -> list[Case]:
                        "up to 7.4 m/s at cfl 0.1 (0.39 m/s at cfl 0.025), the explicit update's energy gain "
                        "left undamped by Coulomb friction")
     add(out_usgs)
+    # the same with the symplectic position update: the slump settles (bounded energy)
+    add(Case("usgs_head_box_settling_symplectic", {
+        **out_usgs.scene, "numerics": {"B": 10.0, "integrator": "symplectic"}}, out_usgs.t_end,
+        frictionless=False, gate_at=1.0))
     # large volumes with many particles: 2-D, 100 m x 50 m x 20 m (1e5 m^3)
     n_side = 70 * f
     add(Case("large_volume_2d", {

@@ -7,7 +7,7 @@ module momentum
   implicit none
   private
   public :: set_gravity, bed_normal_gravity, add_centripetal, add_hydrostatic_pressure, &
-            add_earth_pressure, predict_velocity, advance_positions
+            add_earth_pressure, predict_velocity, advance_positions, advance_positions_symplectic
 
 contains
 
@@ -118,5 +118,22 @@ contains
     end do
     !$omp end parallel do
   end subroutine advance_positions
+
+  !> Position update with the new velocity only, x += dt U (symplectic Euler with eq. 38).
+  !> Eq. 39's average (U + U')/2 with the explicit eq. 38 multiplies the energy of an
+  !> undamped oscillation by about 1 + (omega dt)^2/2 per step; this variant keeps it bounded.
+  subroutine advance_positions_symplectic(n, dt, u, v, x, y)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: dt, u(n), v(n)
+    real(dp), intent(inout) :: x(n), y(n)
+    integer(ip) :: i
+
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
+    do i = 1, n
+      x(i) = x(i) + dt * u(i)
+      y(i) = y(i) + dt * v(i)
+    end do
+    !$omp end parallel do
+  end subroutine advance_positions_symplectic
 
 end module momentum

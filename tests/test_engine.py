@@ -90,3 +90,28 @@ def test_viscous_sum_converges_to_nu_laplacian(dims, dx, B):
     err = np.max(np.abs(ax[inner] + nu * k**2 * U[inner])) / (nu * k**2)
     assert err < 0.02
     assert np.max(np.abs(ay[inner])) < 1e-12 * nu * k**2
+
+
+@pytest.mark.parametrize("integrator", ["central", "symplectic"])
+def test_position_update_energy_growth_on_an_oscillator(integrator):
+    """x'' = -omega^2 x with the core's velocity and position updates.  Eq. 39's central
+    position update after the explicit eq. 38 multiplies the energy by 1 + (omega dt)^2/2
+    per step (the determinant of its update matrix); x += dt U_new (symplectic Euler) keeps
+    it bounded within (omega dt) of its start.  This is why settling masses use 'symplectic'."""
+    omega, dt, steps = 2.0, 0.05, 2000
+    x, v = np.array([1.0]), np.array([0.0])
+    y, w = np.zeros(1), np.zeros(1)
+    for _ in range(steps):
+        ax = -omega**2 * x
+        u_old, v_old = v.copy(), w.copy()
+        _core.predict_velocity(dt, ax, np.zeros(1), v, w)
+        if integrator == "central":
+            _core.advance_positions(dt, u_old, v_old, v, w, x, y)
+        else:
+            _core.advance_positions_symplectic(dt, v, w, x, y)
+    energy = 0.5 * v[0] ** 2 + 0.5 * omega**2 * x[0] ** 2
+    e0 = 0.5 * omega**2
+    if integrator == "central":
+        assert energy / e0 == pytest.approx((1 + (omega * dt) ** 2 / 2) ** steps, rel=0.02)
+    else:
+        assert abs(energy / e0 - 1) < omega * dt

@@ -142,6 +142,9 @@ SCHEMA: dict[str, list[Key]] = {
         _k("dt_min", "float", 1.0e-8, "s", "smallest time step; below it the run stops with a diagnostic",
            positive=True),
         _k("dt_growth", "float", 1.1, "-", "largest ratio of one step to the previous", minimum=1.0),
+        _k("integrator", "str", "central", "-",
+           "position update: 'central' x += dt (U + U')/2 (eq. 39, PHYSICS.md) | 'symplectic' x += dt U "
+           "(bounded energy for undamped oscillations; see docs/physics.md)", choices=("central", "symplectic")),
         _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
            choices=("poly6", "gaussian")),
         _k("threads", "int", 0, "-", "OpenMP threads; 0 = all available", minimum=0),

@@ -55,6 +55,7 @@ class Simulation:
         nm = sc.numerics
         self.B = nm.B_channel if self.handover_pending else nm.B
         self.cfl = nm.cfl
+        self.symplectic = nm.integrator == "symplectic"
         self.dt_min, self.dt_max, self.dt_growth = nm.dt_min, nm.dt_max, nm.dt_growth
         self.kernel = engine.Kernel(nm.kernel, self.dims, self.B * self.p.spacing)
         self.nb = engine.Neighbours()
@@ -221,13 +222,19 @@ class Simulation:
         engine._core.set_gravity(self.g, self.sin_t, self.ax, self.ay, n=nf)
         for t in self._hooks["drive"]:
             t.drive(self, dt)
-        self.u_old[:] = p.u[:nf]
-        self.v_old[:] = p.v[:nf]
-        engine._core.predict_velocity(dt, self.ax, self.ay, p.u[:nf], p.v[:nf], n=nf)
-        for t in self._hooks["resist"]:
-            t.resist(self, dt)
-        engine._core.advance_positions(dt, self.u_old, self.v_old, p.u[:nf], p.v[:nf],
-                                       p.x[:nf], p.y[:nf], n=nf)
+        if self.symplectic:
+            engine._core.predict_velocity(dt, self.ax, self.ay, p.u[:nf], p.v[:nf], n=nf)
+            for t in self._hooks["resist"]:
+                t.resist(self, dt)
+            engine._core.advance_positions_symplectic(dt, p.u[:nf], p.v[:nf], p.x[:nf], p.y[:nf], n=nf)
+        else:
+            self.u_old[:] = p.u[:nf]
+            self.v_old[:] = p.v[:nf]
+            engine._core.predict_velocity(dt, self.ax, self.ay, p.u[:nf], p.v[:nf], n=nf)
+            for t in self._hooks["resist"]:
+                t.resist(self, dt)
+            engine._core.advance_positions(dt, self.u_old, self.v_old, p.u[:nf], p.v[:nf],
+                                           p.x[:nf], p.y[:nf], n=nf)
         for t in self._hooks["after_move"]:
             t.after_move(self)
 
