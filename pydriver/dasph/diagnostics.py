@@ -113,3 +113,25 @@ def deposit_summary(S, Y, H, mouth, half_width, threshold=0.02, cell_area=None) 
             "s_min": float(S[dep].min()), "s_max": float(S[dep].max()),
             "max_depth": float(H.max()), "s_of_max_depth": float(S.flat[np.argmax(H)]),
             "volume": total, "share_beside_mouth": float(H[beside].sum() * cell_area / total) if total else 0.0}
+
+
+def deposit_grid(sim):
+    """(S, Y, H, summary) of the flow's depth on the deposit grid of the scene (&monitor
+    grid_spacing, basin width, from 10 m upstream of the mouth), or None where the scene
+    has no mouth or the run is not quasi-3-D."""
+    sc = sim.sc
+    t = sc.topography
+    if sim.dims != 2 or t.channel_end >= 1e29:
+        return None
+    p, nf = sim.p, sim.p.n_fluid
+    s = p.x[:nf]
+    gs = sc.monitor.grid_spacing
+    hs = sim.kernel.hs
+    s0 = max(float(s.min()) - hs, t.channel_end - 10.0)
+    S, Y = np.meshgrid(np.arange(s0, float(s.max()) + hs, gs),
+                       np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
+    H = sim.depth_at(S, Y)
+    info = deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width, sc.monitor.contour_interval)
+    info["grid_spacing"] = gs
+    info["t"] = sim.t
+    return S, Y, H, info

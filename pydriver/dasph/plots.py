@@ -231,19 +231,13 @@ def gauge_depths(sc, out: Path) -> Path | None:
 def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
     """Plan-view deposit depth with contours every contour_interval (the paper's Fig. 13a),
     flume, transition and pad outlines drawn; returns the path and the deposit summary."""
-    from . import diagnostics, engine
-    if sim is None or sim.dims != 2 or sc.topography.channel_end >= 1e29:
+    from . import diagnostics
+    grid = diagnostics.deposit_grid(sim) if sim is not None else None
+    if grid is None:
         return None
+    S, Y, H, info = grid
     t = sc.topography
-    p, nf = sim.p, sim.p.n_fluid
-    s, y = p.x[:nf], p.y[:nf]
-    gs = sc.monitor.grid_spacing
-    hs = sim.kernel.hs
-    s0 = max(s.min() - hs, t.channel_end - 10.0)
-    S, Y = np.meshgrid(np.arange(s0, s.max() + hs, gs), np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
-    H = sim.depth_at(S, Y)
-    info = diagnostics.deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width, sc.monitor.contour_interval)
-    info["grid_spacing"] = gs
+    s0 = float(S.min())
     fig, ax = plt.subplots(figsize=(10, 5.5))
     top = max(float(H.max()), 2 * sc.monitor.contour_interval)
     levels = np.arange(sc.monitor.contour_interval, top + 1e-9, sc.monitor.contour_interval)
@@ -385,9 +379,4 @@ def scene_plots(sc, out: Path, sim=None) -> list[Path]:
     dep = deposit_map(sc, out, sim)
     if dep:
         paths.append(dep[0])
-        summary_path = Path(out) / "summary.json"
-        summary = json.loads(summary_path.read_text())
-        summary["deposit"] = dep[1]
-        from .output import write_json
-        write_json(summary_path, summary)
     return paths
