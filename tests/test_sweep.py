@@ -218,7 +218,7 @@ def test_a_killed_sweep_resumes_and_gives_the_table_of_an_uninterrupted_one(tmp_
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its forkserver and the run in progress
     proc.wait()
     done = mtimes(out)
-    assert 1 <= len(done) < 6, "the kill came too late to interrupt the sweep"
+    assert 0 < len(done) < 6, "the kill came too late to interrupt the sweep"
     assert not (out / "results.csv").exists()
     assert main(["sweep", str(f), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
     after = mtimes(out)
