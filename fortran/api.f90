@@ -58,6 +58,20 @@ subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, h)
   call depth_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, h)
 end subroutine depth_sum
 
+subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, &
+                                  h, dhdx, dhdy)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use kernel_sums, only: depth_and_gradient_sum_impl => depth_and_gradient_sum
+  implicit none
+  integer(c_int), intent(in) :: nt, nt_grad, n, ncap, family, dims
+  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
+  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  real(c_double), intent(inout) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
+  call depth_and_gradient_sum_impl(nt, nt_grad, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, &
+                                   h, dhdx, dhdy)
+end subroutine depth_and_gradient_sum
+
 subroutine depth_gradient_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, dhdx, dhdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel

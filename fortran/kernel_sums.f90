@@ -10,7 +10,7 @@ module kernel_sums
   use kernels, only: kernel_t, depth_weight, gradient_factor, laplacian_weight
   implicit none
   private
-  public :: depth_sum, depth_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
+  public :: depth_sum, depth_gradient_sum, depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
 
 contains
 
@@ -63,6 +63,41 @@ contains
     end do
     !$omp end parallel do
   end subroutine depth_gradient_sum
+
+  !> Depth and depth gradient in one pass over the lists (the first nt_grad targets also
+  !> get the gradient); each distance is computed once.  Same sums, same order, as
+  !> depth_sum and depth_gradient_sum, so the results are identical to theirs.
+  subroutine depth_and_gradient_sum(nt, nt_grad, n, x, y, vol, kern, nstart, nbr, h, dhdx, dhdy)
+    integer(ip), intent(in) :: nt, nt_grad, n, nstart(nt + 1), nbr(*)
+    real(dp), intent(in) :: x(n), y(n), vol(n)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(out) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
+    integer(ip) :: i, k, j
+    real(dp) :: acc, gx, gy, dx, dy, r, f
+
+    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, acc, gx, gy, dx, dy, r, f)
+    do i = 1, nt
+      acc = 0.0_dp
+      gx = 0.0_dp
+      gy = 0.0_dp
+      do k = nstart(i), nstart(i + 1) - 1
+        j = nbr(k)
+        dx = x(i) - x(j)
+        dy = y(i) - y(j)
+        r = sqrt(dx * dx + dy * dy)
+        acc = acc + vol(j) * depth_weight(kern, r)
+        f = vol(j) * gradient_factor(kern, r)
+        gx = gx + f * dx
+        gy = gy + f * dy
+      end do
+      h(i) = acc
+      if (i <= nt_grad) then
+        dhdx(i) = gx
+        dhdy(i) = gy
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine depth_and_gradient_sum
 
   !> Velocity gradient G_ab = dU_a/dx_b = (1/h_i) sum_j V_j (U_j - U_i)_a d_b W_ij (1/s).
   subroutine velocity_gradient_sum(nt, n, x, y, u, v, vol, h, kern, nstart, nbr, &

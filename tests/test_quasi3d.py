@@ -51,8 +51,7 @@ def test_2d_depth_with_periodic_copies_and_ghosts_equals_brute_force():
     np.testing.assert_allclose(p.h[:nf], (V * poly6_2d(r, l)).sum(1), rtol=1e-11)
     assert sim.n_all > p.n  # copies were made
     # depth gradient against the same images
-    grad = [t for t in sim.terms if t.name == "pressure_gradient"][0]
-    grad.prepare(sim)
+    grad = [t for t in sim.terms if t.name == "pressure_gradient"][0]  # summed with the depth
     dx = p.x[:nf, None] - X[None, :]
     dy = p.y[:nf, None] - Y[None, :]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -103,3 +103,20 @@ def test_depth_at_points_equals_particle_depth_sum(rng, dims):
     got = engine.depth_at_points(px, py, x, y, vol, kern)
     r = np.hypot(px[:, None] - x[None, :], py[:, None] - y[None, :])
     np.testing.assert_allclose(got, (vol * poly6(r, 0.7, dims)).sum(1), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_fused_depth_and_gradient_pass_equals_the_separate_sums_bit_for_bit(rng, dims):
+    x, y, vol, _, _ = particles(rng, dims, 400)
+    nt = 380
+    kern = engine.Kernel("poly6", dims, 0.6)
+    nb = engine.Neighbours()
+    nb.build(x, y, nt, kern.support)
+    h1, gx1, gy1 = np.zeros(nt), np.zeros(nt), np.zeros(nt)
+    engine.depth_sum(nb, vol, kern, h1, nt=nt)
+    engine.depth_gradient_sum(nb, vol, kern, gx1, gy1, nt)
+    h2, gx2, gy2 = np.zeros(nt), np.zeros(nt), np.zeros(nt)
+    engine.depth_and_gradient_sum(nb, vol, kern, h2, gx2, gy2, nt)
+    np.testing.assert_array_equal(h1, h2)
+    np.testing.assert_array_equal(gx1, gx2)
+    np.testing.assert_array_equal(gy1, gy2)

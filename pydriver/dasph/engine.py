@@ -143,6 +143,13 @@ def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
     _core.depth_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], n=nb.n, **args, **kern.args())
 
 
+def depth_and_gradient_sum(nb: Neighbours, vol, kern: Kernel, h, dhdx, dhdy, nt) -> None:
+    """h[:nt] and grad h[:nt] in one pass (identical to depth_sum + depth_gradient_sum)."""
+    args = _lists(nb, nt)
+    _core.depth_and_gradient_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
+                                 nt_grad=nt, n=nb.n, **args, **kern.args())
+
+
 def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:
     args = _lists(nb, nt)
     _core.depth_gradient_sum(x=nb.x, y=nb.y, vol=vol, dhdx=dhdx[:nt], dhdy=dhdy[:nt], n=nb.n,

@@ -169,7 +169,12 @@ class Simulation:
         for t in self._hooks["copies"]:
             self.n_all = p.n + t.make_copies(self)
         self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
-        engine.depth_sum(self.nb, self.all_particles("vol"), self.kernel, p.h, nt=p.n_fluid)
+        gradient = next((t for t in self.terms if hasattr(t, "gradient_buffers")), None)
+        if gradient is None:
+            engine.depth_sum(self.nb, self.all_particles("vol"), self.kernel, p.h, nt=p.n_fluid)
+        else:  # the depth gradient comes with the depth, in one pass over the lists
+            engine.depth_and_gradient_sum(self.nb, self.all_particles("vol"), self.kernel, p.h,
+                                          *gradient.gradient_buffers(), nt=p.n_fluid)
         for t in self._hooks["after_depth"]:
             t.after_depth(self)
 

@@ -33,17 +33,18 @@ class Term:
 
 
 class PressureGradient(Term):
-    """Fluid pressure gradient, k = 1: a -= (sigma_z / rho h) grad h."""
+    """Fluid pressure gradient, k = 1: a -= (sigma_z / rho h) grad h.  The gradient is
+    summed together with the depth (the solver asks for gradient_buffers), which saves
+    a pass over the neighbour lists."""
     name = "pressure_gradient"
-    hooks = ("prepare", "drive")
+    hooks = ("drive",)
 
     def setup(self, sim):
         nf = sim.p.n_fluid
         self.dhdx, self.dhdy = np.zeros(nf), np.zeros(nf)
 
-    def prepare(self, sim):
-        engine.depth_gradient_sum(sim.nb, sim.all_particles("vol"), sim.kernel, self.dhdx, self.dhdy,
-                                  sim.p.n_fluid)
+    def gradient_buffers(self):
+        return self.dhdx, self.dhdy
 
     def drive(self, sim, dt):
         engine._core.add_hydrostatic_pressure(sim.gn, self.dhdx, self.dhdy, sim.ax, sim.ay,
@@ -71,8 +72,9 @@ class EarthPressure(PressureGradient):
         self.grad = tuple(np.zeros(nf) for _ in range(4))
         self.tan_b = np.zeros(nf)
 
+    hooks = ("prepare", "drive")
+
     def prepare(self, sim):
-        super().prepare(sim)
         p = sim.p
         nf = p.n_fluid
         engine.velocity_gradient_sum(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
