@@ -97,38 +97,42 @@ contains
 
   !> Neighbour lists of the first nt particles among all n (self included).
   !> nbr(nstart(i) : nstart(i+1)-1) are the neighbours of i, ascending by cell.
-  !> If the lists need more than cap entries nothing is filled and ntot returns
-  !> the size needed (the caller grows nbr and calls again); ntot = -1 when the
-  !> pair count would overflow 32-bit indices.
+  !> counts(i) returns the number of neighbours of i.  If on entry counts(1) >= 0, counts
+  !> holds last step's numbers: the lists are then gathered in one pass into slots of that
+  !> size plus some slack and compacted, and only if a slot overflows (or cap is too small
+  !> for the slots) are they counted first and gathered again.  If the lists need more than
+  !> cap entries nothing is filled and ntot returns the size needed (the caller grows nbr and
+  !> calls again); ntot = -1 when the pair count would overflow 32-bit indices.
   subroutine build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
-                                  cell_members, support, cap, nstart, nbr, ntot)
+                                  cell_members, support, cap, nstart, nbr, counts, ntot)
     integer(ip), intent(in) :: nt, n, ncx, ncy, cap
     real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs, support
     integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
     integer(ip), intent(out) :: nstart(nt + 1)
-    integer(ip), intent(inout) :: nbr(cap)
+    integer(ip), intent(inout) :: nbr(cap), counts(nt)
     integer(ip), intent(out) :: ntot
     integer(ip) :: i, m, nothing(1)
-    integer(ip), allocatable :: ncount(:)
     integer(lp) :: total
 
-    allocate(ncount(nt))
+    if (counts(1) >= 0) then
+      if (gathered_in_slots()) return
+    end if
 
     !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m, nothing)
     do i = 1, nt
       call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
                              cell_start, cell_members, support, 0_ip, nothing, m)
-      ncount(i) = m
+      counts(i) = m
     end do
     !$omp end parallel do
-    total = sum(int(ncount, lp))
+    total = sum(int(counts, lp))
     if (total > int(huge(1_ip), lp) - 1) then
       ntot = -1
       return
     end if
     nstart(1) = 1
     do i = 1, nt
-      nstart(i + 1) = nstart(i) + ncount(i)
+      nstart(i + 1) = nstart(i) + counts(i)
     end do
     ntot = nstart(nt + 1) - 1
     if (ntot > cap) return
@@ -136,10 +140,56 @@ contains
     !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m)
     do i = 1, nt
       call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, &
-                             cell_start, cell_members, support, ncount(i), &
+                             cell_start, cell_members, support, counts(i), &
                              nbr(nstart(i)), m)
     end do
     !$omp end parallel do
+
+  contains
+
+    !> One gathering pass into slots sized from the previous counts, then compaction;
+    !> false (lists unusable) if a slot overflowed or the slots do not fit in nbr.
+    logical function gathered_in_slots() result(ok)
+      integer(ip) :: slot_start, next_start, pos, k, overflow
+      integer(lp) :: slots
+
+      ok = .false.
+      slots = 0
+      do i = 1, nt
+        slots = slots + counts(i) + counts(i) / 8 + 2
+      end do
+      if (slots > int(cap, lp)) return
+      nstart(1) = 1
+      do i = 1, nt
+        nstart(i + 1) = nstart(i) + counts(i) + counts(i) / 8 + 2
+      end do
+      overflow = 0
+      !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m) reduction(+:overflow)
+      do i = 1, nt
+        call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
+                               cell_members, support, nstart(i + 1) - nstart(i), nbr(nstart(i)), m)
+        if (m > nstart(i + 1) - nstart(i)) overflow = overflow + 1
+        counts(i) = m
+      end do
+      !$omp end parallel do
+      if (overflow > 0) return
+      ! compact: every list moves down (never up), so a forward copy is safe
+      pos = 1
+      next_start = nstart(1)
+      do i = 1, nt
+        slot_start = next_start
+        next_start = nstart(i + 1)
+        nstart(i) = pos
+        do k = 0, counts(i) - 1
+          nbr(pos + k) = nbr(slot_start + k)
+        end do
+        pos = pos + counts(i)
+      end do
+      nstart(nt + 1) = pos
+      ntot = pos - 1
+      ok = .true.
+    end function gathered_in_slots
+
   end subroutine build_neighbour_list
 
 end module binning

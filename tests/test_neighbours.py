@@ -61,3 +61,22 @@ def test_far_flung_particles_enlarge_cells_but_keep_pairs(rng):
     x = np.concatenate([rng.uniform(0, 1, 300), [1e6, -1e6]])
     y = np.concatenate([rng.uniform(0, 1, 300), [1e6, 0.0]])
     assert listed_pairs(x, y, len(x), 0.1) == brute_pairs(x, y, len(x), 0.1)
+
+
+def test_rebuild_from_last_counts_equals_brute_force_also_when_slots_overflow(rng):
+    """The second build reuses the first one's counts as slot sizes (one pass); moving the
+    particles changes the counts, and clustering them overflows the slots (two passes)."""
+    n, support = 800, 0.4
+    x = rng.uniform(0, 8, n)
+    y = rng.uniform(0, 4, n)
+    nb = Neighbours()
+    nb.build(x, y, n, support)
+    for step, scale in enumerate((0.02, 0.05, 0.5)):
+        x = x + rng.normal(0, scale, n)
+        y = y + rng.normal(0, scale, n)
+        if step == 2:  # squeeze half the particles together: many more neighbours than slots
+            x[: n // 2] *= 0.2
+        nb.build(np.ascontiguousarray(x), np.ascontiguousarray(y), n, support)
+        i, j = nb.pairs()
+        assert set(zip(i.tolist(), j.tolist())) == brute_pairs(x, y, n, support)
+        np.testing.assert_array_equal(nb.counts[:n], np.diff(nb.nstart))

@@ -70,6 +70,7 @@ class Neighbours:
         self.cell_members = np.zeros(0, np.int32)
         self.cell_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
+        self.counts = np.full(1, -1, np.int32)
         self.nbr = np.zeros(1024, np.int32)
         self.n = 0
         self.nt = 0
@@ -104,21 +105,35 @@ class Neighbours:
         self.x, self.y, self.n, self.support = x, y, n, support
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
-        """Neighbour lists (r < support) of the first nt particles among all of x, y."""
+        """Neighbour lists (r < support) of the first nt particles among all of x, y.
+        Last build's neighbour counts (kept in self.counts) size the lists, so they are
+        usually gathered in one pass; forget() makes the next build count first."""
         require(x, y)
         self.bin(x, y, support)
         if len(self.nstart) != nt + 1:
             self.nstart = np.zeros(nt + 1, np.int32)
+            self.counts = np.full(max(nt, 1), -1, np.int32)
         while True:
             ntot = _core.neighbour_list(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
                                         self.cell_start, self.cell_members, support,
-                                        self.nstart, self.nbr, nt=nt, n=self.n, cap=len(self.nbr))
+                                        self.nstart, self.nbr, self.counts[:nt], nt=nt, n=self.n,
+                                        cap=len(self.nbr))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
             if ntot <= len(self.nbr):
                 break
             self.nbr = np.zeros(int(ntot * 1.25) + 1024, np.int32)
+            self.counts[:] = -1
         self.nt, self.ntot = nt, int(ntot)
+
+    def forget(self) -> None:
+        """Drop last build's counts (the particles were permuted or replaced)."""
+        self.counts[:] = -1
+
+    def permute_targets(self, order: np.ndarray) -> None:
+        """Keep last build's counts in step with a permutation of the first len(order) targets."""
+        k = len(order)
+        self.counts[:k] = self.counts[:k][order]
 
     def pairs(self):
         """(i, j) zero-based index arrays of all listed pairs (for tests and diagnostics)."""

@@ -147,6 +147,7 @@ class Simulation:
     def replace_particles(self, p: Particles):
         """Swap in a new particle set (gate removal, hand-over) and resize buffers."""
         self.p = p
+        self.nb.forget()
         self._allocate()
 
     def initialise_depth(self, tol=1e-12, max_iter=200):
@@ -287,7 +288,9 @@ class Simulation:
         cells = self.nb.cell_of[:nf]
         if np.all(cells[1:] >= cells[:-1]):
             return
-        self.p.reorder_fluid(np.argsort(cells, kind="stable"))
+        order = np.argsort(cells, kind="stable")
+        self.p.reorder_fluid(order)
+        self.nb.permute_targets(order)
 
     def _nonfinite_particles(self, dt):
         """State (before the step) of the particles a failed step made non-finite."""
