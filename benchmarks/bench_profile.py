@@ -2,8 +2,9 @@
 loops are from the machine's limits.
 
 1. Each phase of `Simulation.step` timed on its own, with the arguments the
-   solver uses (neighbour search split into binning, the counting pass and the
-   filling pass; depth sum; depth-gradient sum; the per-particle updates; the
+   solver uses (neighbour search: binning, the one-pass rebuild from last step's
+   counts, and for comparison the first build that counts and then fills; the
+   fused depth-and-gradient sum; the per-particle updates; the
    re-sort by cell done every 25 steps), 1 and 2 threads, minimum of repeats.
    What the phases do not account for is the Python glue.
 2. cProfile of a few steps (the Python side).
@@ -35,8 +36,7 @@ from bench_common import (QUIET, ROOT, LoadMonitor, best_of, markdown_table, pla
 
 # Floating-point operations per neighbour-list entry, counted from fortran/kernel_sums.f90 and
 # kernels.f90 (sub, mul, add, fma as 1 each; sqrt and division listed apart).
-FLOPS = {"depth_sum": {"flops": 13, "sqrt": 1, "div": 0},
-         "depth_gradient_sum": {"flops": 17, "sqrt": 1, "div": 1}}
+FLOPS = {"depth_and_gradient_sum": {"flops": 26, "sqrt": 1, "div": 1}}
 
 
 def machine_limits() -> dict:
@@ -75,14 +75,21 @@ def phases(sim, snap, repeats: int) -> dict:
     p, nb, kern = sim.p, sim.nb, sim.kernel
     nf = p.n_fluid
     x, y, vol = sim.all_particles("x"), sim.all_particles("y"), sim.all_particles("vol")
-    grad = [t for t in sim.terms if "prepare" in t.hooks]
+    grad = next(t for t in sim.terms if hasattr(t, "gradient_buffers"))
 
     no_room = np.zeros(0, np.int32)
+    unknown = np.full(p.n, -1, np.int32)
 
-    def count_pass():  # with no room for the lists the core only counts them
+    def count_pass():  # with no room for the lists (and no counts to reuse) the core only counts
         nb.bin(x, y, kern.support)
+        unknown[:] = -1
         return _core.neighbour_list(x, y, nb.xmin, nb.ymin, nb.cs, nb.ncx, nb.ncy, nb.cell_start,
-                                    nb.cell_members, kern.support, nb.nstart, no_room, nt=p.n, n=nb.n, cap=0)
+                                    nb.cell_members, kern.support, nb.nstart, no_room, unknown,
+                                    nt=p.n, n=nb.n, cap=0)
+
+    def first_build():  # no counts from a previous step: count, then fill
+        nb.forget()
+        nb.build(x, y, p.n, kern.support)
 
     dt = sim.stable_dt()
     out = {}
@@ -91,9 +98,10 @@ def phases(sim, snap, repeats: int) -> dict:
     sim.bed_state()
     tests = {
         "binning (build_cells)": lambda: nb.bin(x, y, kern.support),
-        "neighbour search, whole": lambda: nb.build(x, y, p.n, kern.support),
-        "depth sum": lambda: engine.depth_sum(nb, vol, kern, p.h, nt=nf),
-        "depth-gradient sum": lambda: [t.prepare(sim) for t in grad],
+        "neighbour search, whole (one pass, last counts)": lambda: nb.build(x, y, p.n, kern.support),
+        "neighbour search, first build (count + fill)": first_build,
+        "depth and gradient sum (one pass)": lambda: engine.depth_and_gradient_sum(
+            nb, vol, kern, p.h, *grad.gradient_buffers(), nt=nf),
         "bed state (g cos theta)": sim.bed_state,
         "time-step limit": sim.stable_dt,
         "save state for a retry": sim._save,
@@ -290,7 +298,9 @@ def main(argv=None):
     small = scene_profile("lab_sand")
 
     names = [k for k in ph[1] if k not in ("whole step", "count_pass_error")]
-    split = {"binning (build_cells)", "neighbour search, counting pass (incl. binning)"}
+    # parts of a phase, or alternatives to one, that the step does not add on top
+    split = {"binning (build_cells)", "neighbour search, counting pass (incl. binning)",
+             "neighbour search, first build (count + fill)"}
     accounted = {th: sum(ph[th][k] for k in names if k not in split) for th in (1, 2)}
     rows = []
     for k in names:
@@ -308,7 +318,7 @@ def main(argv=None):
 
     # pair-loop efficiency against the measured machine limits (one thread)
     loops = {}
-    for key, phase in (("depth_sum", "depth sum"), ("depth_gradient_sum", "depth-gradient sum")):
+    for key, phase in (("depth_and_gradient_sum", "depth and gradient sum (one pass)"),):
         t = ph[1][phase]
         f = FLOPS[key]
         ns = 1e9 * t / pairs
@@ -320,13 +330,14 @@ def main(argv=None):
                       "share_of_copy_bandwidth_if_all_28B_from_memory": 28 * pairs / t / 1e9 / limits["copy_GBps"],
                       "memory_bound_ms_index_only": 1e3 * 4 * pairs / (limits["copy_GBps"] * 1e9)}
     t_count = ph[1].get("neighbour search, counting pass (incl. binning)", float("nan"))
-    t_fill = ph[1]["neighbour search, whole"] - t_count
+    t_whole = ph[1]["neighbour search, whole (one pass, last counts)"]
     search = {"pairs": pairs, "candidate_checks_per_pass": cand, "hit_ratio": pairs / cand,
-              "passes": 2, "ns_per_candidate_check": 1e9 * ph[1]["neighbour search, whole"] / (2 * cand),
-              "fill_pass_ms": 1e3 * t_fill}
+              "passes": 1, "ns_per_candidate_check": 1e9 * t_whole / cand,
+              "first_build_ms": 1e3 * ph[1]["neighbour search, first build (count + fill)"],
+              "counting_pass_ms": 1e3 * t_count}
     asm = loop_inspection()
     say(f"pairs {pairs:,} ({pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
-        f"per pass (hit ratio {search['hit_ratio']:.2f}), 2 passes, {search['ns_per_candidate_check']:.2f} ns per test")
+        f"per pass (hit ratio {search['hit_ratio']:.2f}), 1 pass per step, {search['ns_per_candidate_check']:.2f} ns per test")
     for key, d in loops.items():
         say(f"{key}: {d['ns_per_pair']:.2f} ns/pair, {d['GFLOPs']:.2f} GFLOP/s = {100 * d['share_of_dgemm']:.1f} % of "
             f"dgemm ({limits['dgemm_GFLOPs_1thread']:.1f}); index stream {d['index_stream_GBps']:.2f} GB/s = "
