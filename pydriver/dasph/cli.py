@@ -85,7 +85,7 @@ def _run(args, sc, out: Path, resume: bool) -> int:
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        res = run_scene(sc, out, progress=not args.quiet and sys.stderr.isatty(),
+        res = run_scene(sc, out, progress=not args.quiet,
                         plots=False if args.no_plots else None, resume=resume, stop=stop)
     finally:
         for s, h in previous.items():

@@ -6,11 +6,14 @@ import time
 
 
 class Progress:
-    def __init__(self, t_start: float, t_end: float, enabled: bool = True, stream=None, interval=0.25):
+    """On a terminal a bar redrawn in place; elsewhere (logs, CI) one line every 15 s."""
+
+    def __init__(self, t_start: float, t_end: float, enabled: bool = True, stream=None, interval=None):
         self.t0, self.t1 = t_start, t_end
         self.stream = stream or sys.stderr
         self.enabled = enabled
-        self.interval = interval
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.interval = interval if interval is not None else (0.25 if self.tty else 15.0)
         self.wall0 = time.perf_counter()
         self._last = 0.0
 
@@ -24,12 +27,14 @@ class Progress:
         frac = min(max((t - self.t0) / max(self.t1 - self.t0, 1e-300), 0.0), 1.0)
         width = 30
         bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
-        self.stream.write(f"\r[{bar}] t = {t:8.3f} / {self.t1:.3f} s  steps {steps:7d}  "
-                          f"particles {particles:7d}  wall {now - self.wall0:7.1f} s")
+        line = (f"[{bar}] t = {t:8.3f} / {self.t1:.3f} s  steps {steps:7d}  "
+                f"particles {particles:7d}  wall {now - self.wall0:7.1f} s")
+        self.stream.write(f"\r{line}" if self.tty else f"{line}\n")
         self.stream.flush()
 
     def close(self, t, steps, particles):
         if self.enabled:
             self.update(t, steps, particles, force=True)
-            self.stream.write("\n")
+            if self.tty:
+                self.stream.write("\n")
             self.stream.flush()
