@@ -72,19 +72,6 @@ subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims,
                                    h, dhdx, dhdy)
 end subroutine depth_and_gradient_sum
 
-subroutine depth_gradient_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, dhdx, dhdy)
-  use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use kernels, only: make_kernel
-  use kernel_sums, only: depth_gradient_sum_impl => depth_gradient_sum
-  implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, family, dims
-  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
-  real(c_double), intent(inout) :: dhdx(nt), dhdy(nt)
-  call depth_gradient_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, &
-                               dhdx, dhdy)
-end subroutine depth_gradient_sum
-
 subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, nbr, &
                                  dudx, dudy, dvdx, dvdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double

@@ -10,7 +10,7 @@ module kernel_sums
   use kernels, only: kernel_t, depth_weight, gradient_factor, laplacian_weight
   implicit none
   private
-  public :: depth_sum, depth_gradient_sum, depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
+  public :: depth_sum, depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
 
 contains
 
@@ -37,36 +37,9 @@ contains
     !$omp end parallel do
   end subroutine depth_sum
 
-  !> Depth gradient grad h_i = sum_j V_j grad_i W_spiky(r_ij) (dimensionless).
-  subroutine depth_gradient_sum(nt, n, x, y, vol, kern, nstart, nbr, dhdx, dhdy)
-    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
-    real(dp), intent(in) :: x(n), y(n), vol(n)
-    type(kernel_t), intent(in) :: kern
-    real(dp), intent(out) :: dhdx(nt), dhdy(nt)
-    integer(ip) :: i, k, j
-    real(dp) :: gx, gy, dx, dy, f
-
-    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, gx, gy, dx, dy, f)
-    do i = 1, nt
-      gx = 0.0_dp
-      gy = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
-        j = nbr(k)
-        dx = x(i) - x(j)
-        dy = y(i) - y(j)
-        f = vol(j) * gradient_factor(kern, sqrt(dx * dx + dy * dy))
-        gx = gx + f * dx
-        gy = gy + f * dy
-      end do
-      dhdx(i) = gx
-      dhdy(i) = gy
-    end do
-    !$omp end parallel do
-  end subroutine depth_gradient_sum
-
-  !> Depth and depth gradient in one pass over the lists (the first nt_grad targets also
-  !> get the gradient); each distance is computed once.  Same sums, same order, as
-  !> depth_sum and depth_gradient_sum, so the results are identical to theirs.
+  !> Depth h_i = sum_j V_j W(r_ij) and depth gradient grad h_i = sum_j V_j grad_i W_spiky(r_ij)
+  !> in one pass over the lists (the first nt_grad targets also get the gradient); each
+  !> distance is computed once.  The depth is the same sum, in the same order, as depth_sum.
   subroutine depth_and_gradient_sum(nt, nt_grad, n, x, y, vol, kern, nstart, nbr, h, dhdx, dhdy)
     integer(ip), intent(in) :: nt, nt_grad, n, nstart(nt + 1), nbr(*)
     real(dp), intent(in) :: x(n), y(n), vol(n)

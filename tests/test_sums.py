@@ -106,17 +106,16 @@ def test_depth_at_points_equals_particle_depth_sum(rng, dims):
 
 
 @pytest.mark.parametrize("dims", [1, 2])
-def test_fused_depth_and_gradient_pass_equals_the_separate_sums_bit_for_bit(rng, dims):
+def test_depth_of_the_fused_pass_equals_the_depth_sum_bit_for_bit(rng, dims):
+    """The step uses the fused pass, start-up and diagnostics the depth sum: they must agree
+    exactly (the gradient of the fused pass is checked against brute force above)."""
     x, y, vol, _, _ = particles(rng, dims, 400)
     nt = 380
     kern = engine.Kernel("poly6", dims, 0.6)
     nb = engine.Neighbours()
     nb.build(x, y, nt, kern.support)
-    h1, gx1, gy1 = np.zeros(nt), np.zeros(nt), np.zeros(nt)
+    h1 = np.zeros(nt)
     engine.depth_sum(nb, vol, kern, h1, nt=nt)
-    engine.depth_gradient_sum(nb, vol, kern, gx1, gy1, nt)
     h2, gx2, gy2 = np.zeros(nt), np.zeros(nt), np.zeros(nt)
     engine.depth_and_gradient_sum(nb, vol, kern, h2, gx2, gy2, nt)
     np.testing.assert_array_equal(h1, h2)
-    np.testing.assert_array_equal(gx1, gx2)
-    np.testing.assert_array_equal(gy1, gy2)

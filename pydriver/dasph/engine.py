@@ -166,9 +166,8 @@ def depth_and_gradient_sum(nb: Neighbours, vol, kern: Kernel, h, dhdx, dhdy, nt)
 
 
 def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:
-    args = _lists(nb, nt)
-    _core.depth_gradient_sum(x=nb.x, y=nb.y, vol=vol, dhdx=dhdx[:nt], dhdy=dhdy[:nt], n=nb.n,
-                             **args, **kern.args())
+    """grad h[:nt] alone (the depth of that pass is discarded)."""
+    depth_and_gradient_sum(nb, vol, kern, np.zeros(nt), dhdx, dhdy, nt)
 
 
 def velocity_gradient_sum(nb: Neighbours, u, v, vol, h, kern: Kernel, grad, nt) -> None:
