@@ -7,12 +7,15 @@
 module kernel_sums
   use dasph_kinds, only: dp, ip
   use parallel_thresholds, only: min_pair_targets
-  use kernels, only: kernel_t, depth_weight, gradient_factor, laplacian_weight
+  use kernels, only: kernel_t, KERNEL_GAUSSIAN
   implicit none
   private
   public :: depth_sum, depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
 
 contains
+
+  ! private copies of the kernel functions, inlined into the pair loops
+  include "kernel_eval.inc"
 
   !> Flow depth h_i = sum_j V_j W(r_ij), self included (m).
   subroutine depth_sum(nt, n, x, y, vol, kern, nstart, nbr, h)
