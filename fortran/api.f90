@@ -33,17 +33,17 @@ subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, c
 end subroutine build_cells
 
 subroutine neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                          support, cap, nstart, nbr, counts, ntot)
+                          support, cap, nstart, nbr, counts, slot_cap, slots, slots_needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap
+  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap, slot_cap
   real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs, support
   integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt)
-  integer(c_int), intent(out) :: ntot
+  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt), slots(slot_cap)
+  integer(c_int), intent(out) :: slots_needed, ntot
   call build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                            support, cap, nstart, nbr, counts, ntot)
+                            support, cap, nstart, nbr, counts, slot_cap, slots, slots_needed, ntot)
 end subroutine neighbour_list
 
 subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, h)

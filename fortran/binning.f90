@@ -98,22 +98,25 @@ contains
   !> Neighbour lists of the first nt particles among all n (self included).
   !> nbr(nstart(i) : nstart(i+1)-1) are the neighbours of i, ascending by cell.
   !> counts(i) returns the number of neighbours of i.  If on entry counts(1) >= 0, counts
-  !> holds last step's numbers: the lists are then gathered in one pass into slots of that
-  !> size plus some slack and compacted, and only if a slot overflows (or cap is too small
-  !> for the slots) are they counted first and gathered again.  If the lists need more than
+  !> holds last step's numbers: the lists are then gathered in one pass into slots (of that
+  !> size plus some slack, in the scratch array slots) and copied, packed, into nbr; only if
+  !> a slot overflows (or slots or nbr is too small, slots_needed says how large slots must
+  !> be) are they counted first and gathered again.  If the lists need more than
   !> cap entries nothing is filled and ntot returns the size needed (the caller grows nbr and
   !> calls again); ntot = -1 when the pair count would overflow 32-bit indices.
   subroutine build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
-                                  cell_members, support, cap, nstart, nbr, counts, ntot)
-    integer(ip), intent(in) :: nt, n, ncx, ncy, cap
+                                  cell_members, support, cap, nstart, nbr, counts, slot_cap, slots, &
+                                  slots_needed, ntot)
+    integer(ip), intent(in) :: nt, n, ncx, ncy, cap, slot_cap
     real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs, support
     integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
     integer(ip), intent(out) :: nstart(nt + 1)
-    integer(ip), intent(inout) :: nbr(cap), counts(nt)
-    integer(ip), intent(out) :: ntot
+    integer(ip), intent(inout) :: nbr(cap), counts(nt), slots(slot_cap)
+    integer(ip), intent(out) :: slots_needed, ntot
     integer(ip) :: i, m, nothing(1)
     integer(lp) :: total
 
+    slots_needed = 0
     if (counts(1) >= 0) then
       if (gathered_in_slots()) return
     end if
@@ -150,43 +153,47 @@ contains
     !> One gathering pass into slots sized from the previous counts, then compaction;
     !> false (lists unusable) if a slot overflowed or the slots do not fit in nbr.
     logical function gathered_in_slots() result(ok)
-      integer(ip) :: slot_start, next_start, pos, k, overflow
-      integer(lp) :: slots
+      integer(ip) :: overflow, k
+      integer(ip), allocatable :: slot_start(:)
+      integer(lp) :: total_slots
 
       ok = .false.
-      slots = 0
+      total_slots = 0
       do i = 1, nt
-        slots = slots + counts(i) + counts(i) / 8 + 2
+        total_slots = total_slots + counts(i) + counts(i) / 8 + 2
       end do
-      if (slots > int(cap, lp)) return
-      nstart(1) = 1
+      slots_needed = int(min(total_slots, int(huge(1_ip), lp)), ip)
+      if (total_slots > int(slot_cap, lp)) return
+      allocate(slot_start(nt + 1))
+      slot_start(1) = 1
       do i = 1, nt
-        nstart(i + 1) = nstart(i) + counts(i) + counts(i) / 8 + 2
+        slot_start(i + 1) = slot_start(i) + counts(i) + counts(i) / 8 + 2
       end do
       overflow = 0
       !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m) reduction(+:overflow)
       do i = 1, nt
         call gather_neighbours(x(i), y(i), n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
-                               cell_members, support, nstart(i + 1) - nstart(i), nbr(nstart(i)), m)
-        if (m > nstart(i + 1) - nstart(i)) overflow = overflow + 1
+                               cell_members, support, slot_start(i + 1) - slot_start(i), &
+                               slots(slot_start(i)), m)
+        if (m > slot_start(i + 1) - slot_start(i)) overflow = overflow + 1
         counts(i) = m
       end do
       !$omp end parallel do
       if (overflow > 0) return
-      ! compact: every list moves down (never up), so a forward copy is safe
-      pos = 1
-      next_start = nstart(1)
+      nstart(1) = 1
       do i = 1, nt
-        slot_start = next_start
-        next_start = nstart(i + 1)
-        nstart(i) = pos
-        do k = 0, counts(i) - 1
-          nbr(pos + k) = nbr(slot_start + k)
-        end do
-        pos = pos + counts(i)
+        nstart(i + 1) = nstart(i) + counts(i)
       end do
-      nstart(nt + 1) = pos
-      ntot = pos - 1
+      ntot = nstart(nt + 1) - 1
+      if (ntot > cap) return
+      ! pack: from the scratch slots into nbr, every list independently
+      !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k)
+      do i = 1, nt
+        do k = 0, counts(i) - 1
+          nbr(nstart(i) + k) = slots(slot_start(i) + k)
+        end do
+      end do
+      !$omp end parallel do
       ok = .true.
     end function gathered_in_slots
 

@@ -72,6 +72,7 @@ class Neighbours:
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
         self.nbr = np.zeros(1024, np.int32)
+        self.slots = np.zeros(1024, np.int32)  # scratch of the one-pass gathering
         self.n = 0
         self.nt = 0
         self.ntot = 0
@@ -114,10 +115,12 @@ class Neighbours:
             self.nstart = np.zeros(nt + 1, np.int32)
             self.counts = np.full(max(nt, 1), -1, np.int32)
         while True:
-            ntot = _core.neighbour_list(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
-                                        self.cell_start, self.cell_members, support,
-                                        self.nstart, self.nbr, self.counts[:nt], nt=nt, n=self.n,
-                                        cap=len(self.nbr))
+            needed, ntot = _core.neighbour_list(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
+                                                self.cell_start, self.cell_members, support,
+                                                self.nstart, self.nbr, self.counts[:nt], self.slots,
+                                                nt=nt, n=self.n, cap=len(self.nbr), slot_cap=len(self.slots))
+            if needed > len(self.slots):  # room for next step's one-pass gathering
+                self.slots = np.zeros(int(needed * 1.1) + 1024, np.int32)
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
             if ntot <= len(self.nbr):
