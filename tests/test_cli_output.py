@@ -84,3 +84,25 @@ def test_bad_input_exits_2_with_file_group_key_and_no_traceback(tmp_path):
 def test_docs_input_table_is_generated_from_the_schema():
     doc = (ROOT / "docs" / "input.md").read_text()
     assert doc.strip() == schema_markdown().strip(), "run `make docs` to regenerate docs/input.md"
+
+
+def test_a_file_release_travels_with_the_output_folder(tmp_path):
+    """The release file is copied next to resolved.nml, which names the copy: the output
+    folder alone repeats the run bit for bit, wherever the original scene was."""
+    src = tmp_path / "scene"
+    src.mkdir()
+    s = np.arange(-5.0, 5.0, 0.1) + 0.05
+    h = np.clip(1.0 - np.abs(s) / 5.0, 0.0, None)
+    (src / "pile.csv").write_text("s,h\n" + "\n".join(f"{a:.6f},{b:.6f}" for a, b in zip(s, h) if b > 0))
+    (src / "pile.nml").write_text("&scene\n t_end = 0.3\n/\n&material\n rheology = 'frictionless'\n/\n"
+                                  "&topography\n seg_length = 200.0\n s_start = -100.0\n/\n"
+                                  "&release\n kind = 'file'\n file = 'pile.csv'\n spacing = 0.1\n/\n"
+                                  "&numerics\n threads = 1\n/\n&output\n plots = .false.\n/\n")
+    assert main(["run", str(src / "pile.nml"), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    assert (tmp_path / "a" / "pile.csv").read_text() == (src / "pile.csv").read_text()
+    (src / "pile.csv").unlink()  # the original is gone: the folder must be enough
+    assert main(["run", str(tmp_path / "a" / "resolved.nml"), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    for f in sorted((tmp_path / "a" / "snapshots").glob("*.npz")):
+        with np.load(f) as za, np.load(tmp_path / "b" / "snapshots" / f.name) as zb:
+            for key in za.files:
+                np.testing.assert_array_equal(za[key], zb[key])

@@ -32,6 +32,10 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    _atomic_write_bytes(Path(path), data)
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     _atomic_write_bytes(Path(path), text.encode())
 

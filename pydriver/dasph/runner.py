@@ -275,6 +275,21 @@ class _Run:
         return run
 
 
+def _localise_release(sc: Scene, out: Path) -> Scene:
+    """A release file is copied into the output folder and the resolved input names the
+    copy, so that the folder alone repeats (or resumes) the run."""
+    import dataclasses
+    r = sc.release
+    if r.kind != "file":
+        return sc
+    src = (Path(sc.path).parent / r.file).resolve()
+    dst = (Path(out) / Path(r.file).name).resolve()
+    if src != dst:
+        from .output import atomic_write_bytes
+        atomic_write_bytes(dst, src.read_bytes())
+    return dataclasses.replace(sc, release=dataclasses.replace(r, file=dst.name), path=Path(out) / "resolved.nml")
+
+
 def resolved_text(sc: Scene) -> str:
     """The resolved namelist as write_namelist writes it."""
     from .config import namelist_text
@@ -311,6 +326,7 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         except OSError as exc:
             raise InputError(sc.path, "output", "dir",
                              f"cannot write the output folder '{out}' ({exc.strerror or exc})") from None
+        sc = _localise_release(sc, out)
         write_namelist(sc, out / "resolved.nml")
         run = _Run(sc, sim, out, log)
     (out / "snapshots").mkdir(exist_ok=True)
