@@ -240,3 +240,11 @@ def test_output_folder_that_cannot_be_written_exits_2(tmp_path, capsys):
     assert main(["run", str(f), "--out", str(blocker / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "&output dir: cannot write the output folder" in err and str(blocker / "out") in err
+
+
+def test_a_key_given_twice_in_a_group_is_an_error(tmp_path):
+    """f90nml would keep the last value without a word."""
+    f = tmp_path / "s.nml"
+    f.write_text("&scene\n t_end = 1.0\n title = 'a = b' ! t_end = 3\n t_end = 2.0\n/\n&output\n dir = 'x'\n/\n")
+    with pytest.raises(InputError, match=r"&scene t_end: is given twice \(lines 2 and 4\)"):
+        load_scene(f)

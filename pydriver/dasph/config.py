@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -311,7 +312,34 @@ def _read_namelist(path: Path):
         nml = parser.reads(text)
     except Exception as exc:  # f90nml raises several types for syntax errors
         raise InputError(path, None, None, f"namelist syntax error: {exc}") from None
+    _reject_repeated_keys(path, text)
     return nml
+
+
+_GROUP_START = re.compile(r"^\s*&(\w+)", re.I)
+_ASSIGNMENT = re.compile(r"^\s*([A-Za-z_]\w*)\s*=")
+
+
+def _reject_repeated_keys(path, text: str) -> None:
+    """A key assigned twice in one group: f90nml keeps the last value silently."""
+    group, seen = None, {}
+    for number, line in enumerate(text.splitlines(), 1):
+        line = line.split("!", 1)[0]
+        start = _GROUP_START.match(line)
+        if start:
+            group, seen = start.group(1).lower(), {}
+            line = line[start.end():]
+        if group is None:
+            continue
+        assign = _ASSIGNMENT.match(line)
+        if assign:
+            key = assign.group(1).lower()
+            if key in seen:
+                raise InputError(path, group, assign.group(1),
+                                 f"is given twice (lines {seen[key]} and {number}); give it once")
+            seen[key] = number
+        if line.strip().endswith("/") or line.strip() == "/":
+            group = None
 
 
 def parse_override(text: str):
