@@ -371,3 +371,22 @@ def test_bad_sweep_file_on_the_command_line_exits_2_before_any_run(tmp_path):
     assert "Traceback" not in proc.stderr
     assert f"{f}: &vary values: release.depth = 0.0 (run 2 of 2)" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_finished_runs_of_a_file_release_scene_are_recognised(tmp_path):
+    """The run folder names its copy of the release file; the sweep's expected resolved text
+    must be that same text, or resuming would redo every finished run."""
+    import numpy as np
+    from dasph.sweep import is_finished, load_sweep, run_sweep
+    s = np.arange(-2.0, 2.0, 0.1) + 0.05
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "pile.csv").write_text("s,h\n" + "\n".join(f"{a:.6f},{1.0 - abs(a) / 2.0:.6f}" for a in s))
+    (tmp_path / "pile.nml").write_text("&scene\n t_end = 0.1\n/\n&material\n rheology = 'frictionless'\n/\n"
+                                       "&topography\n seg_length = 100.0\n s_start = -50.0\n/\n"
+                                       "&release\n kind = 'file'\n file = 'data/pile.csv'\n spacing = 0.1\n/\n"
+                                       "&output\n plots = .false.\n/\n")
+    (tmp_path / "sw.nml").write_text("&sweep\n base = 'pile.nml'\n/\n&vary\n key = 'numerics.B'\n values = 6.0, 8.0\n/\n")
+    sweep = load_sweep(tmp_path / "sw.nml")
+    out = tmp_path / "out"
+    run_sweep(sweep, out, jobs=1, progress=False)
+    assert all(is_finished(run, out) for run in sweep.runs)

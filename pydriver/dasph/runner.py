@@ -275,25 +275,29 @@ class _Run:
         return run
 
 
-def _localise_release(sc: Scene, out: Path) -> Scene:
-    """A release file is copied into the output folder and the resolved input names the
-    copy, so that the folder alone repeats (or resumes) the run."""
+def recorded_scene(sc: Scene, out: Path | None = None) -> Scene:
+    """The scene as its output folder records it: a release file is named by the copy
+    that run_scene puts into the folder (copied when out is given), so that the folder
+    alone repeats or resumes the run."""
     import dataclasses
     r = sc.release
     if r.kind != "file":
         return sc
-    src = (Path(sc.path).parent / r.file).resolve()
-    dst = (Path(out) / Path(r.file).name).resolve()
-    if src != dst:
-        from .output import atomic_write_bytes
-        atomic_write_bytes(dst, src.read_bytes())
-    return dataclasses.replace(sc, release=dataclasses.replace(r, file=dst.name), path=Path(out) / "resolved.nml")
+    name = Path(r.file).name
+    if out is not None:
+        src = (Path(sc.path).parent / r.file).resolve()
+        dst = (Path(out) / name).resolve()
+        if src != dst:
+            from .output import atomic_write_bytes
+            atomic_write_bytes(dst, src.read_bytes())
+        return dataclasses.replace(sc, release=dataclasses.replace(r, file=name), path=Path(out) / "resolved.nml")
+    return dataclasses.replace(sc, release=dataclasses.replace(r, file=name))
 
 
 def resolved_text(sc: Scene) -> str:
-    """The resolved namelist as write_namelist writes it."""
+    """resolved.nml of a run of this scene, exactly as run_scene writes it."""
     from .config import namelist_text
-    return namelist_text(sc)
+    return namelist_text(recorded_scene(sc))
 
 
 def _jsonable(o):
@@ -326,7 +330,7 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         except OSError as exc:
             raise InputError(sc.path, "output", "dir",
                              f"cannot write the output folder '{out}' ({exc.strerror or exc})") from None
-        sc = _localise_release(sc, out)
+        sc = recorded_scene(sc, out)
         write_namelist(sc, out / "resolved.nml")
         run = _Run(sc, sim, out, log)
     (out / "snapshots").mkdir(exist_ok=True)

@@ -22,7 +22,6 @@ import os
 import shutil
 import socket
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import f90nml
 
-from .config import SCHEMA, InputError, _suggest, load_scene, write_namelist
+from .config import SCHEMA, InputError, _suggest, load_scene
 from .output import atomic_write_text, check_writable, write_json
 
 MODES = ("grid", "zip")
@@ -96,11 +95,9 @@ class Sweep:
 # the sweep file
 
 def resolved_text(scene) -> str:
-    """The resolved namelist of a scene, written by the same code as a run's resolved.nml."""
-    with tempfile.TemporaryDirectory(prefix="dasph-sweep-") as tmp:
-        path = Path(tmp) / "resolved.nml"
-        write_namelist(scene, path)
-        return path.read_text()
+    """The resolved namelist of a scene: the text a run's resolved.nml will hold."""
+    from .runner import resolved_text as run_resolved_text
+    return run_resolved_text(scene)
 
 
 def run_hash(text: str) -> str:
