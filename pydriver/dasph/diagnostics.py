@@ -115,23 +115,30 @@ def deposit_summary(S, Y, H, mouth, half_width, threshold=0.02, cell_area=None) 
             "volume": total, "share_beside_mouth": float(H[beside].sum() * cell_area / total) if total else 0.0}
 
 
-def deposit_grid(sim):
-    """(S, Y, H, summary) of the flow's depth on the deposit grid of the scene (&monitor
-    grid_spacing, basin width, from 10 m upstream of the mouth), or None where the scene
-    has no mouth or the run is not quasi-3-D."""
-    sc = sim.sc
-    t = sc.topography
-    if sim.dims != 2 or t.channel_end >= 1e29:
+def deposit_grid(sc, s, y, vol, hs, t=None):
+    """(S, Y, H, summary) of the flow's depth on the scene's deposit grid (&monitor
+    grid_spacing, the basin width, from 10 m upstream of the mouth to the front), from
+    fluid positions, volumes and the smoothing length; None without a channel mouth."""
+    from . import engine
+    top = sc.topography
+    if top.channel_end >= 1e29:
+        return None
+    gs = sc.monitor.grid_spacing
+    s0 = max(float(np.min(s)) - hs, top.channel_end - 10.0)
+    S, Y = np.meshgrid(np.arange(s0, float(np.max(s)) + hs, gs),
+                       np.arange(-0.5 * top.basin_width, 0.5 * top.basin_width + gs, gs))
+    H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
+                               np.ascontiguousarray(vol), engine.Kernel("poly6", 2, hs)).reshape(S.shape)
+    info = deposit_summary(S, Y, H, top.channel_end, 0.5 * top.channel_width, sc.monitor.contour_interval)
+    info["grid_spacing"] = gs
+    if t is not None:
+        info["t"] = t
+    return S, Y, H, info
+
+
+def simulation_deposit(sim):
+    """deposit_grid of a running quasi-3-D simulation (None in a quasi-2-D phase)."""
+    if sim.dims != 2:
         return None
     p, nf = sim.p, sim.p.n_fluid
-    s = p.x[:nf]
-    gs = sc.monitor.grid_spacing
-    hs = sim.kernel.hs
-    s0 = max(float(s.min()) - hs, t.channel_end - 10.0)
-    S, Y = np.meshgrid(np.arange(s0, float(s.max()) + hs, gs),
-                       np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
-    H = sim.depth_at(S, Y)
-    info = deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width, sc.monitor.contour_interval)
-    info["grid_spacing"] = gs
-    info["t"] = sim.t
-    return S, Y, H, info
+    return deposit_grid(sim.sc, p.x[:nf], p.y[:nf], p.vol[:nf], sim.kernel.hs, sim.t)

@@ -232,7 +232,7 @@ def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
     """Plan-view deposit depth with contours every contour_interval (the paper's Fig. 13a),
     flume, transition and pad outlines drawn; returns the path and the deposit summary."""
     from . import diagnostics
-    grid = diagnostics.deposit_grid(sim) if sim is not None else None
+    grid = diagnostics.simulation_deposit(sim) if sim is not None else None
     if grid is None:
         return None
     S, Y, H, info = grid

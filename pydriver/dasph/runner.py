@@ -456,8 +456,8 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
         summary["spreading_angle_max_deg"] = max(angles)
     if sc.topography.channel_end < 1e29:
         summary["runout_s"] = extents[-1]["front_s"] if extents else None
-    from .diagnostics import deposit_grid
-    grid = deposit_grid(sim)
+    from .diagnostics import simulation_deposit
+    grid = simulation_deposit(sim)
     if grid is not None:
         summary["deposit"] = grid[3]
     table = observation_table(sc, extents)

@@ -105,27 +105,17 @@ def spreading(out, runs) -> Path:
 
 
 def final_deposit(r):
-    """(S, Y, H, summary) of a run's final deposit on a plan grid (kernel sum of the last snapshot)."""
-    from . import diagnostics, engine
+    """(S, Y, H, summary) of a run's final deposit (kernel sum of its last snapshot)."""
+    from .diagnostics import deposit_grid
     snaps = sorted((r["folder"] / "snapshots").glob("*.npz"))
     with np.load(snaps[-1]) as z:
         fluid = z["kind"] == 0
-        s, y, V, hs = z["s"][fluid], z["y"][fluid], z["V"][fluid], float(z["hs"])
-        dims = int(z["dims"])
-    if dims != 2:
-        return None
-    t = r["sc"].topography
-    gs = r["sc"].monitor.grid_spacing
-    S, Y = np.meshgrid(np.arange(t.channel_end - 10.0, min(s.max(), t.channel_end + 40.0) + hs, gs),
-                       np.arange(-0.5 * t.basin_width, 0.5 * t.basin_width + gs, gs))
-    H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
-                               np.ascontiguousarray(V), engine.Kernel("poly6", 2, hs)).reshape(S.shape)
-    info = diagnostics.deposit_summary(S, Y, H, t.channel_end, 0.5 * t.channel_width,
-                                       r["sc"].monitor.contour_interval)
-    return S, Y, H, info
+        if int(z["dims"]) != 2:
+            return None
+        return deposit_grid(r["sc"], z["s"][fluid], z["y"][fluid], z["V"][fluid], float(z["hs"]), float(z["t"]))
 
 
-def deposit_grid(out, runs) -> Path | None:
+def deposit_figure(out, runs) -> Path | None:
     """Debris deposits for every channel length and volume, 0.02 m contours (Fig. 16)."""
     plt = _plt()
     sel = [r for r in runs if r["material"] == "debris"]
@@ -334,7 +324,7 @@ def paper_study_figures(out, columns, rows) -> list[Path]:
     if not runs:
         return []
     written = [froude_profiles(out, runs), spreading(out, runs)]
-    for fn in (deposit_grid, lateral_forces):
+    for fn in (deposit_figure, lateral_forces):
         p = fn(out, runs)
         if p:
             written.append(p)
