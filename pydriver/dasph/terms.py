@@ -278,7 +278,7 @@ class BasinEdge(Term):
     runout pad starts at the mouth).  Material that spreads back there is held on
     the mouth line s = channel_end: its position is clamped to the line and an
     upstream velocity component is removed (an inelastic edge).  The number of
-    particles held is reported.
+    hold events (a particle caught on one step) over the run is reported.
     """
     name = "basin_edge"
     hooks = ("after_move",)
@@ -295,7 +295,7 @@ class BasinEdge(Term):
         x, y, u = p.x[:nf], p.y[:nf], p.u[:nf]
         out = (x < self.s_end) & (np.abs(y) > self.half)
         if out.any():
-            self.held = int(out.sum())
+            self.held += int(out.sum())  # hold events over the run
             x[out] = self.s_end
             np.maximum(u, 0.0, out=u, where=out)
 
