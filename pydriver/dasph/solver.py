@@ -123,6 +123,8 @@ class Simulation:
                        for h in ("begin_step", "copies", "after_depth", "normal_stress", "prepare", "drive", "resist",
                                  "after_move")}
         self._slope_done = False
+        self._gradient_term = next((t for t in self.terms if hasattr(t, "gradient_buffers")), None)
+        self._dt_limits = [t for t in self.terms if hasattr(t, "dt_limit")]
 
     def _copy_capacity(self) -> int:
         return max((t.copy_capacity(self) for t in self.terms if hasattr(t, "copy_capacity")), default=0)
@@ -170,7 +172,7 @@ class Simulation:
         for t in self._hooks["copies"]:
             self.n_all = p.n + t.make_copies(self)
         self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
-        gradient = next((t for t in self.terms if hasattr(t, "gradient_buffers")), None)
+        gradient = self._gradient_term
         if gradient is None:
             engine.depth_sum(self.nb, self.all_particles("vol"), self.kernel, p.h, nt=p.n_fluid)
         else:  # the depth gradient comes with the depth, in one pass over the lists
@@ -201,9 +203,8 @@ class Simulation:
         c = engine._core.max_signal_speed(p.u[:nf], p.v[:nf], p.kx[:nf], p.ky[:nf], self.gn,
                                           p.h[:nf], n=nf)
         dt = self.dt_max if c <= 0 else min(self.cfl * self.kernel.hs / c, self.dt_max)
-        for t in self.terms:
-            if hasattr(t, "dt_limit"):
-                dt = min(dt, t.dt_limit(self))
+        for t in self._dt_limits:
+            dt = min(dt, t.dt_limit(self))
         if self.dt_prev is not None:
             dt = min(dt, self.dt_growth * self.dt_prev)
         return dt
