@@ -453,7 +453,7 @@ def validate(sc: Scene) -> Scene:
                              "applies to frictional materials only (rheology = 'voellmy'); fluids have k = 1")
         if m.phi_int is None:
             raise InputError(p, "material", "phi_int", "is required when earth_pressure = .true.")
-        over = [phi for phi in m.phi_bed if _phi_eff(phi, m.r_u) > m.phi_int]
+        over = [phi for phi in m.phi_bed if phi_eff(phi, m.r_u) > m.phi_int]
         if over:
             warnings.warn(f"{p}: &material phi_bed: effective basal friction {over} deg exceeds phi_int = "
                           f"{m.phi_int} deg; the earth-pressure bounds use phi_b = phi_int there",
@@ -588,13 +588,9 @@ def validate(sc: Scene) -> Scene:
     return sc
 
 
-def _phi_eff(phi_bed, r_u):
-    return math.degrees(math.atan((1.0 - r_u) * math.tan(math.radians(phi_bed))))
-
-
 def phi_eff(phi_bed: float, r_u: float) -> float:
     """Mobilised basal friction angle (deg): tan(phi_eff) = (1 - r_u) tan(phi_bed)."""
-    return _phi_eff(phi_bed, r_u)
+    return math.degrees(math.atan((1.0 - r_u) * math.tan(math.radians(phi_bed))))
 
 
 def namelist_text(scene: Scene) -> str:
