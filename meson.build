@@ -42,6 +42,10 @@ physics_sources = files(
 )
 
 fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']
+if get_option('native')
+  # The core is built on the machine that runs it (make setup), so its vector units can be used.
+  fortran_args += ['-march=native']
+endif
 if get_option('runtime_checks')
   fortran_args = ['-O0', '-g', '-fcheck=all', '-ffpe-trap=invalid,zero,overflow',
                   '-finit-real=snan']

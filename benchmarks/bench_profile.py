@@ -58,12 +58,16 @@ def machine_limits() -> dict:
 
 def candidate_checks(nb) -> int:
     """Distance tests of one neighbour-search pass: every particle against every
-    particle of the 3x3 (2-D) or 3 (1-D) cells around its own."""
+    particle of the block of cells around its own that covers its support (7 x 7 cells
+    of a third of the support in 2-D, 7 cells in 1-D)."""
+    import math
     import numpy as np
+    reach = math.ceil(nb.support / nb.cs)
     counts = np.diff(nb.cell_start).reshape(nb.ncy, nb.ncx)
-    pad = np.pad(counts, 1)
-    box = sum(pad[1 + dy: 1 + dy + nb.ncy, 1 + dx: 1 + dx + nb.ncx]
-              for dy in (-1, 0, 1) for dx in (-1, 0, 1))
+    ry = reach if nb.ncy > 1 else 0
+    pad = np.pad(counts, ((ry, ry), (reach, reach)))
+    box = sum(pad[ry + dy: ry + dy + nb.ncy, reach + dx: reach + dx + nb.ncx]
+              for dy in range(-ry, ry + 1) for dx in range(-reach, reach + 1))
     cells = nb.cell_of[: nb.nt] - 1
     return int(box.ravel()[cells].sum())
 
@@ -76,16 +80,6 @@ def phases(sim, snap, repeats: int) -> dict:
     nf = p.n_fluid
     x, y, vol = sim.all_particles("x"), sim.all_particles("y"), sim.all_particles("vol")
     grad = next(t for t in sim.terms if hasattr(t, "gradient_buffers"))
-
-    no_room = np.zeros(0, np.int32)
-    unknown = np.full(p.n, -1, np.int32)
-
-    def count_pass():  # with no room for the lists (and no counts to reuse) the core only counts
-        nb.bin(x, y, kern.support)
-        unknown[:] = -1
-        return _core.neighbour_list(x, y, nb.xmin, nb.ymin, nb.cs, nb.ncx, nb.ncy, nb.cell_start,
-                                    nb.cell_members, kern.support, nb.nstart, no_room, unknown,
-                                    nt=p.n, n=nb.n, cap=0)
 
     def first_build():  # no counts from a previous step: count, then fill
         nb.forget()
@@ -110,11 +104,6 @@ def phases(sim, snap, repeats: int) -> dict:
         "finite check": sim._finite,
         "smoothing length": sim.smoothing_length,
     }
-    try:
-        count_pass()
-        tests["neighbour search, counting pass (incl. binning)"] = count_pass
-    except Exception as exc:  # the core's argument list may change; the rest still stands
-        out["count_pass_error"] = str(exc)
     for name, fn in tests.items():
         out[name] = best_of(fn, repeats)[0]
         nb.build(x, y, p.n, kern.support)  # leave the lists whole for the next phase
@@ -297,10 +286,9 @@ def main(argv=None):
     hog = contention(sim, snap)
     small = scene_profile("lab_sand")
 
-    names = [k for k in ph[1] if k not in ("whole step", "count_pass_error")]
+    names = [k for k in ph[1] if k != "whole step"]
     # parts of a phase, or alternatives to one, that the step does not add on top
-    split = {"binning (build_cells)", "neighbour search, counting pass (incl. binning)",
-             "neighbour search, first build (count + fill)"}
+    split = {"binning (build_cells)", "neighbour search, first build (count + fill)"}
     accounted = {th: sum(ph[th][k] for k in names if k not in split) for th in (1, 2)}
     rows = []
     for k in names:
@@ -329,12 +317,10 @@ def main(argv=None):
                       "share_of_copy_bandwidth_index_only": 4 * pairs / t / 1e9 / limits["copy_GBps"],
                       "share_of_copy_bandwidth_if_all_28B_from_memory": 28 * pairs / t / 1e9 / limits["copy_GBps"],
                       "memory_bound_ms_index_only": 1e3 * 4 * pairs / (limits["copy_GBps"] * 1e9)}
-    t_count = ph[1].get("neighbour search, counting pass (incl. binning)", float("nan"))
     t_whole = ph[1]["neighbour search, whole (one pass, last counts)"]
     search = {"pairs": pairs, "candidate_checks_per_pass": cand, "hit_ratio": pairs / cand,
               "passes": 1, "ns_per_candidate_check": 1e9 * t_whole / cand,
-              "first_build_ms": 1e3 * ph[1]["neighbour search, first build (count + fill)"],
-              "counting_pass_ms": 1e3 * t_count}
+              "first_build_ms": 1e3 * ph[1]["neighbour search, first build (count + fill)"]}
     asm = loop_inspection()
     say(f"pairs {pairs:,} ({pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
         f"per pass (hit ratio {search['hit_ratio']:.2f}), 1 pass per step, {search['ns_per_candidate_check']:.2f} ns per test")

@@ -22,28 +22,29 @@ subroutine max_threads(nthreads)
   !$ nthreads = omp_get_max_threads()
 end subroutine max_threads
 
-subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members)
+subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_cells_impl => build_cells
   implicit none
   integer(c_int), intent(in) :: n, ncx, ncy
   real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs
   integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
-  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members)
+  real(c_double), intent(inout) :: xs(n), ys(n)
+  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys)
 end subroutine build_cells
 
-subroutine neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                          support, cap, nstart, nbr, counts, slot_cap, slots, slots_needed, ntot)
+subroutine neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                          support, cap, nstart, nbr, counts, slot_cap, slots, slot_start, slots_needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_neighbour_list
   implicit none
   integer(c_int), intent(in) :: nt, n, ncx, ncy, cap, slot_cap
-  real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs, support
+  real(c_double), intent(in) :: x(n), y(n), xs(n), ys(n), xmin, ymin, cs, support
   integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt), slots(slot_cap)
+  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt), slots(slot_cap), slot_start(nt + 1)
   integer(c_int), intent(out) :: slots_needed, ntot
-  call build_neighbour_list(nt, n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                            support, cap, nstart, nbr, counts, slot_cap, slots, slots_needed, ntot)
+  call build_neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                            support, cap, nstart, nbr, counts, slot_cap, slots, slot_start, slots_needed, ntot)
 end subroutine neighbour_list
 
 subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, h)
@@ -112,7 +113,7 @@ subroutine fluid_mean_depth(i0, i1, nt, n, ncap, nfluid, x, y, h, family, dims, 
                              nstart, nbr, hbar)
 end subroutine fluid_mean_depth
 
-subroutine depth_at_points(np, px, py, n, x, y, vol, family, dims, hs, xmin, ymin, cs, ncx, ncy, &
+subroutine depth_at_points(np, px, py, n, x, y, xs, ys, vol, family, dims, hs, xmin, ymin, cs, ncx, ncy, &
                            cell_start, cell_members, hp)
   ! Kernel-sum depth at arbitrary points (grids for error norms and deposit maps).
   use, intrinsic :: iso_c_binding, only: c_int, c_double
@@ -120,7 +121,7 @@ subroutine depth_at_points(np, px, py, n, x, y, vol, family, dims, hs, xmin, ymi
   use binning, only: gather_neighbours
   implicit none
   integer(c_int), intent(in) :: np, n, family, dims, ncx, ncy
-  real(c_double), intent(in) :: px(np), py(np), x(n), y(n), vol(n), hs, xmin, ymin, cs
+  real(c_double), intent(in) :: px(np), py(np), x(n), y(n), xs(n), ys(n), vol(n), hs, xmin, ymin, cs
   integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
   real(c_double), intent(inout) :: hp(np)
   type(kernel_t) :: kern
@@ -130,15 +131,15 @@ subroutine depth_at_points(np, px, py, n, x, y, vol, family, dims, hs, xmin, ymi
 
   kern = make_kernel(family, dims, hs)
   !$omp parallel private(buf, m, k, j, acc) if(np >= 1000)
-  allocate(buf(64))
+  allocate(buf(65))
   !$omp do schedule(static)
   do p = 1, np
     do
-      call gather_neighbours(px(p), py(p), n, x, y, xmin, ymin, cs, ncx, ncy, cell_start, &
-                             cell_members, kern%support, int(size(buf), c_int), buf, m)
-      if (m <= size(buf)) exit
+      call gather_neighbours(px(p), py(p), n, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
+                             cell_members, kern%support, int(size(buf) - 1, c_int), buf, m)
+      if (m < size(buf)) exit
       deallocate(buf)
-      allocate(buf(2 * m))
+      allocate(buf(2 * m + 1))
     end do
     acc = 0.0_c_double
     do k = 1, m

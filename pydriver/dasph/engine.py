@@ -55,9 +55,12 @@ class Kernel:
         return {"family": self.family, "dims": self.dims, "hs": self.hs}
 
 
+CELLS_PER_SUPPORT = 3  # must match binning::cells_per_support
+
+
 def cell_side(support: float) -> float:
     # Must match binning::cell_side.
-    return support * (1.0 + 1.0e-12)
+    return support / CELLS_PER_SUPPORT * (1.0 + 1.0e-12)
 
 
 class Neighbours:
@@ -68,6 +71,8 @@ class Neighbours:
     def __init__(self):
         self.cell_of = np.zeros(0, np.int32)
         self.cell_members = np.zeros(0, np.int32)
+        self.xs, self.ys = np.zeros(0), np.zeros(0)  # coordinates in cell order
+        self.slot_start = np.zeros(1, np.int32)
         self.cell_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
@@ -91,18 +96,19 @@ class Neighbours:
         return xmin, ymin, cs, ncx, ncy
 
     def bin(self, x: np.ndarray, y: np.ndarray, support: float) -> None:
-        """Sort all particles into cells of side >= support."""
+        """Sort all particles into cells of side >= support / CELLS_PER_SUPPORT."""
         n = len(x)
         if len(self.cell_of) != n:
             self.cell_of = np.zeros(n, np.int32)
             self.cell_members = np.zeros(n, np.int32)
+            self.xs, self.ys = np.zeros(n), np.zeros(n)
         self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support)
         ncell = self.ncx * self.ncy
         if len(self.cell_start_buf) < ncell + 1:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
         self.cell_start = self.cell_start_buf[: ncell + 1]
         _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
-                          self.cell_of, self.cell_start, self.cell_members, n=n)
+                          self.cell_of, self.cell_start, self.cell_members, self.xs, self.ys, n=n)
         self.x, self.y, self.n, self.support = x, y, n, support
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
@@ -113,20 +119,22 @@ class Neighbours:
         self.bin(x, y, support)
         if len(self.nstart) != nt + 1:
             self.nstart = np.zeros(nt + 1, np.int32)
+            self.slot_start = np.zeros(nt + 1, np.int32)
             self.counts = np.full(max(nt, 1), -1, np.int32)
         while True:
-            needed, ntot = _core.neighbour_list(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
-                                                self.cell_start, self.cell_members, support,
-                                                self.nstart, self.nbr, self.counts[:nt], self.slots,
+            needed, ntot = _core.neighbour_list(x, y, self.xs, self.ys, self.xmin, self.ymin, self.cs, self.ncx,
+                                                self.ncy, self.cell_start, self.cell_members, support,
+                                                self.nstart, self.nbr, self.counts[:nt], self.slots, self.slot_start,
                                                 nt=nt, n=self.n, cap=len(self.nbr), slot_cap=len(self.slots))
-            if needed > len(self.slots):  # room for next step's one-pass gathering
-                self.slots = np.zeros(int(needed * 1.1) + 1024, np.int32)
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
-            if ntot <= len(self.nbr):
-                break
-            self.nbr = np.zeros(int(ntot * 1.25) + 1024, np.int32)
-            self.counts[:] = -1
+            if needed > len(self.slots):  # the counts are known now: gather again into larger slots
+                self.slots = np.zeros(int(needed * 1.1) + 1024, np.int32)
+                continue
+            if ntot > len(self.nbr):
+                self.nbr = np.zeros(int(ntot * 1.25) + 1024, np.int32)
+                continue
+            break
         self.nt, self.ntot = nt, int(ntot)
 
     def forget(self) -> None:
@@ -202,7 +210,7 @@ def depth_at_points(px, py, x, y, vol, kern: Kernel) -> np.ndarray:
     nb = Neighbours()
     nb.bin(x, y, kern.support)
     hp = np.zeros(len(px))
-    _core.depth_at_points(px, py, x, y, vol, kern.family, kern.dims, kern.hs, nb.xmin, nb.ymin,
+    _core.depth_at_points(px, py, x, y, nb.xs, nb.ys, vol, kern.family, kern.dims, kern.hs, nb.xmin, nb.ymin,
                           nb.cs, nb.ncx, nb.ncy, nb.cell_start, nb.cell_members, hp,
                           np=len(px), n=len(x))
     return hp
