@@ -34,32 +34,32 @@ subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, c
 end subroutine build_cells
 
 subroutine neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                          support, cap, nstart, nbr, counts, slot_cap, slots, slot_start, slots_needed, ntot)
+                          support, cap, nstart, nbr, counts, needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap, slot_cap
+  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap
   real(c_double), intent(in) :: x(n), y(n), xs(n), ys(n), xmin, ymin, cs, support
   integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt), slots(slot_cap), slot_start(nt + 1)
-  integer(c_int), intent(out) :: slots_needed, ntot
+  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt)
+  integer(c_int), intent(out) :: needed, ntot
   call build_neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
-                            support, cap, nstart, nbr, counts, slot_cap, slots, slot_start, slots_needed, ntot)
+                            support, cap, nstart, nbr, counts, needed, ntot)
 end subroutine neighbour_list
 
-subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, h)
+subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, counts, nbr, h)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: depth_sum_impl => depth_sum
   implicit none
   integer(c_int), intent(in) :: nt, n, ncap, family, dims
   real(c_double), intent(in) :: x(n), y(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
   real(c_double), intent(inout) :: h(nt)
-  call depth_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, h)
+  call depth_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, h)
 end subroutine depth_sum
 
-subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims, hs, nstart, nbr, &
+subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims, hs, nstart, counts, nbr, &
                                   h, dhdx, dhdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
@@ -67,13 +67,13 @@ subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims,
   implicit none
   integer(c_int), intent(in) :: nt, nt_grad, n, ncap, family, dims
   real(c_double), intent(in) :: x(n), y(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
   real(c_double), intent(inout) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
-  call depth_and_gradient_sum_impl(nt, nt_grad, n, x, y, vol, make_kernel(family, dims, hs), nstart, nbr, &
+  call depth_and_gradient_sum_impl(nt, nt_grad, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
                                    h, dhdx, dhdy)
 end subroutine depth_and_gradient_sum
 
-subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, nbr, &
+subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, counts, nbr, &
                                  dudx, dudy, dvdx, dvdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
@@ -81,36 +81,36 @@ subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, 
   implicit none
   integer(c_int), intent(in) :: nt, n, ncap, family, dims
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
   real(c_double), intent(inout) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
   call velocity_gradient_sum_impl(nt, n, x, y, u, v, vol, h, make_kernel(family, dims, hs), &
-                                  nstart, nbr, dudx, dudy, dvdx, dvdy)
+                                  nstart, counts, nbr, dudx, dudy, dvdx, dvdy)
 end subroutine velocity_gradient_sum
 
-subroutine viscous_sum(nt, n, ncap, x, y, u, v, vol, h, nu, family, dims, hs, nstart, nbr, ax, ay)
+subroutine viscous_sum(nt, n, ncap, x, y, u, v, vol, h, nu, family, dims, hs, nstart, counts, nbr, ax, ay)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: viscous_sum_impl => viscous_sum
   implicit none
   integer(c_int), intent(in) :: nt, n, ncap, family, dims
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu, hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
   call viscous_sum_impl(nt, n, x, y, u, v, vol, h, nu, make_kernel(family, dims, hs), &
-                        nstart, nbr, ax, ay)
+                        nstart, counts, nbr, ax, ay)
 end subroutine viscous_sum
 
-subroutine fluid_mean_depth(i0, i1, nt, n, ncap, nfluid, x, y, h, family, dims, hs, nstart, nbr, hbar)
+subroutine fluid_mean_depth(i0, i1, nt, n, ncap, nfluid, x, y, h, family, dims, hs, nstart, counts, nbr, hbar)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: fluid_mean_depth_impl => fluid_mean_depth
   implicit none
   integer(c_int), intent(in) :: i0, i1, nt, n, ncap, nfluid, family, dims
   real(c_double), intent(in) :: x(n), y(n), h(nt), hs
-  integer(c_int), intent(in) :: nstart(nt + 1), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
   real(c_double), intent(inout) :: hbar(i1 - i0 + 1)
   call fluid_mean_depth_impl(i0, i1, nt, n, nfluid, x, y, h, make_kernel(family, dims, hs), &
-                             nstart, nbr, hbar)
+                             nstart, counts, nbr, hbar)
 end subroutine fluid_mean_depth
 
 subroutine depth_at_points(np, px, py, n, x, y, xs, ys, vol, family, dims, hs, xmin, ymin, cs, ncx, ncy, &

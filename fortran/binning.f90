@@ -1,5 +1,5 @@
 !> Neighbour binning: cell lists of side about a third of the kernel support, built by
-!> a counting sort, and per-particle neighbour lists in compressed-row form.
+!> a counting sort, and per-particle neighbour lists in slots of one array.
 !>
 !> Particles are binned on a regular grid of `ncx * ncy` cells (ncy = 1 in 1-D,
 !> where every y is zero).  `cell_start(c) .. cell_start(c+1)-1` indexes the
@@ -111,34 +111,31 @@ contains
     end do
   end subroutine gather_neighbours
 
-  !> Neighbour lists of the first nt particles among all n (self included).
-  !> nbr(nstart(i) : nstart(i+1)-1) are the neighbours of i, ascending by cell.
-  !> counts(i) returns the number of neighbours of i.  If on entry counts(1) >= 0, counts
-  !> holds last step's numbers; otherwise a counting pass finds them first.  The lists
-  !> are gathered in one pass into slots of that size plus some slack (in the scratch
-  !> array slots, slot_start their offsets) and copied, packed, into nbr; a slot that
-  !> overflows leaves its exact count behind, so a second pass always fits.
-  !> On return, slots_needed > slot_cap means slots is too small (nothing filled; the
-  !> caller grows it and calls again), ntot > cap that nbr is (likewise), ntot = -1 that
-  !> the pair count would overflow 32-bit indices.
+  !> Neighbour lists of the first nt particles among all n (self included), in slots:
+  !> nbr(nstart(i) : nstart(i) + counts(i) - 1) are the neighbours of i, ascending by
+  !> cell; a slot is some entries longer than its list, so that next step's lists, which
+  !> differ little, fit in one pass without a counting pass or a compaction.
+  !> If on entry counts(1) >= 0, counts holds last step's numbers and sizes the slots;
+  !> otherwise a counting pass finds them first.  A slot that overflows leaves its exact
+  !> count behind, so a second pass always fits.
+  !> On return, needed > cap means nbr is too small (the lists are unusable; the caller
+  !> grows nbr and calls again, with the counts now known), ntot is the number of pairs,
+  !> or -1 when the slots would overflow 32-bit indices.
   subroutine build_neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
-                                  cell_members, support, cap, nstart, nbr, counts, slot_cap, slots, &
-                                  slot_start, slots_needed, ntot)
-    integer(ip), intent(in) :: nt, n, ncx, ncy, cap, slot_cap
+                                  cell_members, support, cap, nstart, nbr, counts, needed, ntot)
+    integer(ip), intent(in) :: nt, n, ncx, ncy, cap
     real(dp), intent(in) :: x(n), y(n), xs(n), ys(n), xmin, ymin, cs, support
     integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
     integer(ip), intent(out) :: nstart(nt + 1)
-    integer(ip), intent(inout) :: nbr(cap), counts(nt), slots(slot_cap), slot_start(nt + 1)
-    integer(ip), intent(out) :: slots_needed, ntot
-    integer(ip) :: i, k, m, overflow, attempt, nothing(1)
+    integer(ip), intent(inout) :: nbr(cap), counts(nt)
+    integer(ip), intent(out) :: needed, ntot
+    integer(ip) :: i, m, overflow, attempt, nothing(1)
     integer(lp) :: total
 
-    slots_needed = 0
+    needed = 0
     ntot = 0
-    if (nt == 0) then
-      nstart(1) = 1
-      return
-    end if
+    nstart(1) = 1
+    if (nt == 0) return
     if (counts(1) < 0) then
       !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m, nothing)
       do i = 1, nt
@@ -152,47 +149,39 @@ contains
     do attempt = 1, 2
       total = 0
       do i = 1, nt
-        total = total + counts(i) + counts(i) / 8 + 2
+        total = total + slot_size(counts(i))
       end do
-      slots_needed = int(min(total, int(huge(1_ip), lp)), ip)
-      if (total > int(slot_cap, lp)) return
-      slot_start(1) = 1
+      if (total > int(huge(1_ip), lp) - 1) then
+        ntot = -1
+        return
+      end if
+      needed = int(total, ip)
+      if (needed > cap) return
       do i = 1, nt
-        slot_start(i + 1) = slot_start(i) + counts(i) + counts(i) / 8 + 2
+        nstart(i + 1) = nstart(i) + slot_size(counts(i))
       end do
       overflow = 0
-      ! a slot of size s holds s - 1 neighbours and the scratch entry
+      ! a slot of size s holds s - 1 neighbours and the scratch entry of gather_neighbours
       !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m) reduction(+:overflow)
       do i = 1, nt
         call gather_neighbours(x(i), y(i), n, xs, ys, xmin, ymin, cs, ncx, ncy, &
-                               cell_start, cell_members, support, slot_start(i + 1) - slot_start(i) - 1, &
-                               slots(slot_start(i)), m)
-        if (m > slot_start(i + 1) - slot_start(i) - 1) overflow = overflow + 1
+                               cell_start, cell_members, support, nstart(i + 1) - nstart(i) - 1, &
+                               nbr(nstart(i)), m)
+        if (m > nstart(i + 1) - nstart(i) - 1) overflow = overflow + 1
         counts(i) = m
       end do
       !$omp end parallel do
       if (overflow == 0) exit  ! the second pass always fits: its slots hold the exact counts
     end do
+    ntot = int(sum(int(counts, lp)), ip)
 
-    total = sum(int(counts, lp))
-    if (total > int(huge(1_ip), lp) - 1) then
-      ntot = -1
-      return
-    end if
-    nstart(1) = 1
-    do i = 1, nt
-      nstart(i + 1) = nstart(i) + counts(i)
-    end do
-    ntot = nstart(nt + 1) - 1
-    if (ntot > cap) return
-    ! pack: from the scratch slots into nbr, every list independently
-    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k)
-    do i = 1, nt
-      do k = 0, counts(i) - 1
-        nbr(nstart(i) + k) = slots(slot_start(i) + k)
-      end do
-    end do
-    !$omp end parallel do
+  contains
+
+    !> Slot for a list of about m entries: an eighth more, and the scratch entry.
+    pure integer(lp) function slot_size(m)
+      integer(ip), intent(in) :: m
+      slot_size = int(m, lp) + m / 8 + 2
+    end function slot_size
 
   end subroutine build_neighbour_list
 

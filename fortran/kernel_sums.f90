@@ -1,4 +1,5 @@
-!> Kernel sums over precomputed neighbour lists (see `binning`).
+!> Kernel sums over precomputed neighbour lists (see `binning`): the neighbours of i are
+!> nbr(nstart(i) : nstart(i) + counts(i) - 1).
 !>
 !> Each sum loops over target particles i = 1..nt and their neighbours; every
 !> particle accumulates only its own result, in list order, so results do not
@@ -18,8 +19,8 @@ contains
   include "kernel_eval.inc"
 
   !> Flow depth h_i = sum_j V_j W(r_ij), self included (m).
-  subroutine depth_sum(nt, n, x, y, vol, kern, nstart, nbr, h)
-    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+  subroutine depth_sum(nt, n, x, y, vol, kern, nstart, counts, nbr, h)
+    integer(ip), intent(in) :: nt, n, nstart(nt), counts(nt), nbr(*)
     real(dp), intent(in) :: x(n), y(n), vol(n)
     type(kernel_t), intent(in) :: kern
     real(dp), intent(out) :: h(nt)
@@ -29,7 +30,7 @@ contains
     !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, acc, dx, dy)
     do i = 1, nt
       acc = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
+      do k = nstart(i), nstart(i) + counts(i) - 1
         j = nbr(k)
         dx = x(i) - x(j)
         dy = y(i) - y(j)
@@ -43,8 +44,8 @@ contains
   !> Depth h_i = sum_j V_j W(r_ij) and depth gradient grad h_i = sum_j V_j grad_i W_spiky(r_ij)
   !> in one pass over the lists (the first nt_grad targets also get the gradient); each
   !> distance is computed once.  The depth is the same sum, in the same order, as depth_sum.
-  subroutine depth_and_gradient_sum(nt, nt_grad, n, x, y, vol, kern, nstart, nbr, h, dhdx, dhdy)
-    integer(ip), intent(in) :: nt, nt_grad, n, nstart(nt + 1), nbr(*)
+  subroutine depth_and_gradient_sum(nt, nt_grad, n, x, y, vol, kern, nstart, counts, nbr, h, dhdx, dhdy)
+    integer(ip), intent(in) :: nt, nt_grad, n, nstart(nt), counts(nt), nbr(*)
     real(dp), intent(in) :: x(n), y(n), vol(n)
     type(kernel_t), intent(in) :: kern
     real(dp), intent(out) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
@@ -56,7 +57,7 @@ contains
       acc = 0.0_dp
       gx = 0.0_dp
       gy = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
+      do k = nstart(i), nstart(i) + counts(i) - 1
         j = nbr(k)
         dx = x(i) - x(j)
         dy = y(i) - y(j)
@@ -76,9 +77,9 @@ contains
   end subroutine depth_and_gradient_sum
 
   !> Velocity gradient G_ab = dU_a/dx_b = (1/h_i) sum_j V_j (U_j - U_i)_a d_b W_ij (1/s).
-  subroutine velocity_gradient_sum(nt, n, x, y, u, v, vol, h, kern, nstart, nbr, &
+  subroutine velocity_gradient_sum(nt, n, x, y, u, v, vol, h, kern, nstart, counts, nbr, &
                                    dudx, dudy, dvdx, dvdy)
-    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+    integer(ip), intent(in) :: nt, n, nstart(nt), counts(nt), nbr(*)
     real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt)
     type(kernel_t), intent(in) :: kern
     real(dp), intent(out) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
@@ -88,7 +89,7 @@ contains
     !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, dx, dy, f, du, dv, axx, axy, ayx, ayy)
     do i = 1, nt
       axx = 0.0_dp; axy = 0.0_dp; ayx = 0.0_dp; ayy = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
+      do k = nstart(i), nstart(i) + counts(i) - 1
         j = nbr(k)
         dx = x(i) - x(j)
         dy = y(i) - y(j)
@@ -111,8 +112,8 @@ contains
   end subroutine velocity_gradient_sum
 
   !> Adds the Newtonian viscous acceleration nu/h_i sum_j V_j (U_j - U_i) lap W_ij (m/s^2).
-  subroutine viscous_sum(nt, n, x, y, u, v, vol, h, nu, kern, nstart, nbr, ax, ay)
-    integer(ip), intent(in) :: nt, n, nstart(nt + 1), nbr(*)
+  subroutine viscous_sum(nt, n, x, y, u, v, vol, h, nu, kern, nstart, counts, nbr, ax, ay)
+    integer(ip), intent(in) :: nt, n, nstart(nt), counts(nt), nbr(*)
     real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu
     type(kernel_t), intent(in) :: kern
     real(dp), intent(inout) :: ax(nt), ay(nt)
@@ -123,7 +124,7 @@ contains
     do i = 1, nt
       su = 0.0_dp
       sv = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
+      do k = nstart(i), nstart(i) + counts(i) - 1
         j = nbr(k)
         dx = x(i) - x(j)
         dy = y(i) - y(j)
@@ -141,8 +142,8 @@ contains
 
   !> Kernel-weighted mean depth of the fluid neighbours (indices <= nfluid) of
   !> particles i0..i1: hbar_i = sum_j h_j W_ij / sum_j W_ij (eq. 36; 0 if none).
-  subroutine fluid_mean_depth(i0, i1, nt, n, nfluid, x, y, h, kern, nstart, nbr, hbar)
-    integer(ip), intent(in) :: i0, i1, nt, n, nfluid, nstart(nt + 1), nbr(*)
+  subroutine fluid_mean_depth(i0, i1, nt, n, nfluid, x, y, h, kern, nstart, counts, nbr, hbar)
+    integer(ip), intent(in) :: i0, i1, nt, n, nfluid, nstart(nt), counts(nt), nbr(*)
     real(dp), intent(in) :: x(n), y(n), h(nt)
     type(kernel_t), intent(in) :: kern
     real(dp), intent(out) :: hbar(i0:i1)
@@ -153,7 +154,7 @@ contains
     do i = i0, i1
       sw = 0.0_dp
       swh = 0.0_dp
-      do k = nstart(i), nstart(i + 1) - 1
+      do k = nstart(i), nstart(i) + counts(i) - 1
         j = nbr(k)
         if (j > nfluid) cycle
         dx = x(i) - x(j)

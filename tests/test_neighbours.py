@@ -79,4 +79,4 @@ def test_rebuild_from_last_counts_equals_brute_force_also_when_slots_overflow(rn
         nb.build(np.ascontiguousarray(x), np.ascontiguousarray(y), n, support)
         i, j = nb.pairs()
         assert set(zip(i.tolist(), j.tolist())) == brute_pairs(x, y, n, support)
-        np.testing.assert_array_equal(nb.counts[:n], np.diff(nb.nstart))
+        assert np.all(nb.counts[:n] < np.diff(nb.nstart))  # every list inside its slot

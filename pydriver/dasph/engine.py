@@ -64,7 +64,10 @@ def cell_side(support: float) -> float:
 
 
 class Neighbours:
-    """Cell lists and compressed neighbour lists for one particle set."""
+    """Cell lists and neighbour lists for one particle set.  The neighbours of target i
+    (zero-based) are nbr[nstart[i] - 1 : nstart[i] - 1 + counts[i]] (one-based indices):
+    each list sits in a slot a little longer than itself, so that the next step's lists
+    fit in place (binning::build_neighbour_list)."""
 
     max_cells_per_particle = 16  # beyond this the cells are enlarged (sparse, far-flung sets)
 
@@ -72,12 +75,10 @@ class Neighbours:
         self.cell_of = np.zeros(0, np.int32)
         self.cell_members = np.zeros(0, np.int32)
         self.xs, self.ys = np.zeros(0), np.zeros(0)  # coordinates in cell order
-        self.slot_start = np.zeros(1, np.int32)
         self.cell_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
         self.nbr = np.zeros(1024, np.int32)
-        self.slots = np.zeros(1024, np.int32)  # scratch of the one-pass gathering
         self.n = 0
         self.nt = 0
         self.ntot = 0
@@ -119,22 +120,17 @@ class Neighbours:
         self.bin(x, y, support)
         if len(self.nstart) != nt + 1:
             self.nstart = np.zeros(nt + 1, np.int32)
-            self.slot_start = np.zeros(nt + 1, np.int32)
             self.counts = np.full(max(nt, 1), -1, np.int32)
         while True:
             needed, ntot = _core.neighbour_list(x, y, self.xs, self.ys, self.xmin, self.ymin, self.cs, self.ncx,
                                                 self.ncy, self.cell_start, self.cell_members, support,
-                                                self.nstart, self.nbr, self.counts[:nt], self.slots, self.slot_start,
-                                                nt=nt, n=self.n, cap=len(self.nbr), slot_cap=len(self.slots))
+                                                self.nstart, self.nbr, self.counts[:nt],
+                                                nt=nt, n=self.n, cap=len(self.nbr))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
-            if needed > len(self.slots):  # the counts are known now: gather again into larger slots
-                self.slots = np.zeros(int(needed * 1.1) + 1024, np.int32)
-                continue
-            if ntot > len(self.nbr):
-                self.nbr = np.zeros(int(ntot * 1.25) + 1024, np.int32)
-                continue
-            break
+            if needed <= len(self.nbr):
+                break
+            self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
 
     def forget(self) -> None:
@@ -148,9 +144,11 @@ class Neighbours:
 
     def pairs(self):
         """(i, j) zero-based index arrays of all listed pairs (for tests and diagnostics)."""
-        counts = np.diff(self.nstart)
+        counts = self.counts[: self.nt]
         i = np.repeat(np.arange(self.nt), counts)
-        j = self.nbr[: self.ntot] - 1
+        first = np.repeat(self.nstart[: self.nt] - 1, counts)
+        within = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts)
+        j = self.nbr[first + within] - 1
         return i, j
 
 
@@ -159,7 +157,7 @@ def _lists(nb: Neighbours, nt: int | None = None) -> dict:
     nt = nb.nt if nt is None else nt
     if nt > nb.nt:
         raise ValueError(f"neighbour lists cover {nb.nt} particles, {nt} requested")
-    return {"nstart": nb.nstart[: nt + 1], "nbr": nb.nbr, "nt": nt, "ncap": len(nb.nbr)}
+    return {"nstart": nb.nstart[:nt], "counts": nb.counts[:nt], "nbr": nb.nbr, "nt": nt, "ncap": len(nb.nbr)}
 
 
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
