@@ -32,9 +32,11 @@ BENCHES = {
     "terms": ["bench_terms.py"],
     "runs": ["bench_runs.py"],
     "profile": ["bench_profile.py"],
+    "symmetry": ["bench_symmetry.py"],
 }
 QUICK = {"throughput": ["--quick"], "memory": ["--n", "1e5"], "terms": ["--n", "20000", "--repeats", "2"],
-         "runs": ["--repeats", "1", "ritter", "mangeney"], "profile": ["--n", "20000", "--repeats", "3"]}
+         "runs": ["--repeats", "1", "ritter", "mangeney"], "profile": ["--n", "20000", "--repeats", "3"],
+         "symmetry": ["--n", "20000", "--repeats", "3"]}
 
 
 def load(name):
@@ -164,6 +166,11 @@ def report() -> str:
         parts.append(markdown_table(sm["top"][:10], [("function", "function", ""),
                                                      ("calls_per_step", "calls/step", ".0f"),
                                                      ("tottime_ms_per_step", "own ms/step", ".3f")]))
+    sym = load("symmetry")
+    if sym:
+        parts.append(f"depth + gradient sum, 2-D, N = {sym['N']:,}, B = {sym['B']:g}, one thread: each pair from both "
+                     f"sides {1e3 * sym['full_s']:.2f} ms, each pair once {1e3 * sym['half_s']:.2f} ms "
+                     f"(once / both = {sym['half_over_full']:.2f})")
     if summ:
         parts.append(markdown_table([dict(t, met="met" if t["met"] else "missed") for t in summ["targets"]],
                                     [("target", "target", ""), ("goal", "goal", ""), ("measured", "measured", ".3g"),
