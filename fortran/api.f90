@@ -47,30 +47,31 @@ subroutine neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_st
                             support, cap, nstart, nbr, counts, needed, ntot)
 end subroutine neighbour_list
 
-subroutine depth_sum(nt, n, ncap, x, y, vol, family, dims, hs, nstart, counts, nbr, h)
+subroutine build_strips(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, nfirst, strip_members)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use kernels, only: make_kernel
-  use kernel_sums, only: depth_sum_impl => depth_sum
+  use binning, only: build_strips_impl => build_strips
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, family, dims
-  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
-  real(c_double), intent(inout) :: h(nt)
-  call depth_sum_impl(nt, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, h)
-end subroutine depth_sum
+  integer(c_int), intent(in) :: nt, ncx, ncy, nfirst
+  integer(c_int), intent(in) :: cell_of(nt)
+  real(c_double), intent(in) :: cs, support
+  integer(c_int), intent(out) :: nstrip
+  integer(c_int), intent(inout) :: strip_first(nfirst), strip_members(nt)
+  call build_strips_impl(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
+end subroutine build_strips
 
-subroutine depth_and_gradient_sum(nt, nt_grad, n, ncap, x, y, vol, family, dims, hs, nstart, counts, nbr, &
-                                  h, dhdx, dhdy)
+subroutine depth_and_gradient_sum(nt, nlisted, n, ncap, nstrip, x, y, vol, family, dims, hs, nstart, counts, nbr, &
+                                  strip_first, strip_members, h, dhdx, dhdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: depth_and_gradient_sum_impl => depth_and_gradient_sum
   implicit none
-  integer(c_int), intent(in) :: nt, nt_grad, n, ncap, family, dims
+  integer(c_int), intent(in) :: nt, nlisted, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), vol(n), hs
   integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
-  real(c_double), intent(inout) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
-  call depth_and_gradient_sum_impl(nt, nt_grad, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
-                                   h, dhdx, dhdy)
+  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nlisted)
+  real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
+  call depth_and_gradient_sum_impl(nt, nlisted, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
+                                   nstrip, strip_first, strip_members, h, dhdx, dhdy)
 end subroutine depth_and_gradient_sum
 
 subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, counts, nbr, &

@@ -19,7 +19,7 @@ module binning
   use parallel_thresholds, only: min_pair_targets
   implicit none
   private
-  public :: cell_side, build_cells, gather_neighbours, build_neighbour_list
+  public :: cell_side, build_cells, gather_neighbours, build_neighbour_list, build_strips
 
   integer, parameter, public :: cells_per_support = 3
 
@@ -184,5 +184,56 @@ contains
     end function slot_size
 
   end subroutine build_neighbour_list
+
+  !> Strips of the grid for sums that evaluate each pair once: strip s holds the cell rows
+  !> (in 1-D, the cells) (s-1) R .. s R - 1, R = the cells a support spans.  A pair's
+  !> owner is the particle listed first in cell order, so the pairs owned in strip s reach
+  !> into strips s and s + 1 only, and strips two apart never touch the same particle.
+  !> strip_members(strip_first(s) : strip_first(s+1) - 1) are the targets of strip s, in
+  !> ascending index.
+  subroutine build_strips(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
+    integer(ip), intent(in) :: nt, cell_of(nt), ncx, ncy
+    real(dp), intent(in) :: cs, support
+    integer(ip), intent(out) :: nstrip
+    integer(ip), intent(out) :: strip_first(*), strip_members(nt)
+    integer(ip) :: i, s, reach
+
+    reach = ceiling(support / cs)
+    if (ncy > 1) then
+      nstrip = (ncy + reach - 1) / reach
+    else
+      nstrip = (ncx + reach - 1) / reach
+    end if
+    strip_first(1:nstrip + 1) = 0
+    do i = 1, nt
+      s = strip_of(cell_of(i))
+      strip_first(s + 1) = strip_first(s + 1) + 1
+    end do
+    ! strip_first(s + 1) becomes the end of strip s plus one; filling from the last
+    ! particle down moves it to the start of strip s, with each strip in ascending index
+    strip_first(1) = 1
+    do s = 1, nstrip
+      strip_first(s + 1) = strip_first(s + 1) + strip_first(s)
+    end do
+    do i = nt, 1, -1
+      s = strip_of(cell_of(i))
+      strip_first(s + 1) = strip_first(s + 1) - 1
+      strip_members(strip_first(s + 1)) = i
+    end do
+    strip_first(1:nstrip) = strip_first(2:nstrip + 1)
+    strip_first(nstrip + 1) = nt + 1
+
+  contains
+
+    pure integer(ip) function strip_of(c)
+      integer(ip), intent(in) :: c
+      if (ncy > 1) then
+        strip_of = (c - 1) / ncx / reach + 1
+      else
+        strip_of = (c - 1) / reach + 1
+      end if
+    end function strip_of
+
+  end subroutine build_strips
 
 end module binning

@@ -1,9 +1,10 @@
 !> Kernel sums over precomputed neighbour lists (see `binning`): the neighbours of i are
 !> nbr(nstart(i) : nstart(i) + counts(i) - 1).
 !>
-!> Each sum loops over target particles i = 1..nt and their neighbours; every
-!> particle accumulates only its own result, in list order, so results do not
-!> depend on the number of OpenMP threads.  Indices above nt (ghost particles,
+!> The depth and depth-gradient sum, the one every step needs, evaluates each pair once
+!> (see there).  The others loop over target particles i = 1..nt and their neighbours;
+!> every particle accumulates only its own result, in list order.  Either way the results
+!> do not depend on the number of OpenMP threads.  Indices above nt (ghost particles,
 !> periodic copies) contribute as neighbours only.
 module kernel_sums
   use dasph_kinds, only: dp, ip
@@ -11,69 +12,90 @@ module kernel_sums
   use kernels, only: kernel_t, KERNEL_GAUSSIAN
   implicit none
   private
-  public :: depth_sum, depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
+  public :: depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth
 
 contains
 
   ! private copies of the kernel functions, inlined into the pair loops
   include "kernel_eval.inc"
 
-  !> Flow depth h_i = sum_j V_j W(r_ij), self included (m).
-  subroutine depth_sum(nt, n, x, y, vol, kern, nstart, counts, nbr, h)
-    integer(ip), intent(in) :: nt, n, nstart(nt), counts(nt), nbr(*)
-    real(dp), intent(in) :: x(n), y(n), vol(n)
-    type(kernel_t), intent(in) :: kern
-    real(dp), intent(out) :: h(nt)
-    integer(ip) :: i, k, j
-    real(dp) :: acc, dx, dy
-
-    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, acc, dx, dy)
-    do i = 1, nt
-      acc = 0.0_dp
-      do k = nstart(i), nstart(i) + counts(i) - 1
-        j = nbr(k)
-        dx = x(i) - x(j)
-        dy = y(i) - y(j)
-        acc = acc + vol(j) * depth_weight(kern, sqrt(dx * dx + dy * dy))
-      end do
-      h(i) = acc
-    end do
-    !$omp end parallel do
-  end subroutine depth_sum
-
   !> Depth h_i = sum_j V_j W(r_ij) and depth gradient grad h_i = sum_j V_j grad_i W_spiky(r_ij)
-  !> in one pass over the lists (the first nt_grad targets also get the gradient); each
-  !> distance is computed once.  The depth is the same sum, in the same order, as depth_sum.
-  subroutine depth_and_gradient_sum(nt, nt_grad, n, x, y, vol, kern, nstart, counts, nbr, h, dhdx, dhdy)
-    integer(ip), intent(in) :: nt, nt_grad, n, nstart(nt), counts(nt), nbr(*)
+  !> in one pass, each pair of targets evaluated once and added to both (W and |grad W|
+  !> are symmetric; grad_j W_ji = -grad_i W_ij): on one thread this takes 0.64 of the time
+  !> of evaluating every pair from both sides (benchmarks/bench_symmetry.py).
+  !> A pair is owned by the particle listed first in cell order: in a list (ascending by
+  !> cell, a cell's particles ascending by index) the entries from the particle itself
+  !> on.  Neighbours that are not targets (ghosts, periodic copies, indices > nt) own
+  !> nothing: each target evaluates them on its own.  The strips of binning::build_strips
+  !> are done in two colours, even then odd; strips of one colour touch disjoint
+  !> particles, and every particle receives its contributions in an order fixed by the
+  !> strips alone, so the sums do not depend on the number of threads.
+  subroutine depth_and_gradient_sum(nt, nlisted, n, x, y, vol, kern, nstart, counts, nbr, nstrip, strip_first, &
+                                    strip_members, h, dhdx, dhdy)
+    integer(ip), intent(in) :: nt, nlisted, n, nstart(nt), counts(nt), nbr(*), nstrip
+    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(nlisted)
     real(dp), intent(in) :: x(n), y(n), vol(n)
     type(kernel_t), intent(in) :: kern
-    real(dp), intent(out) :: h(nt), dhdx(nt_grad), dhdy(nt_grad)
-    integer(ip) :: i, k, j
-    real(dp) :: acc, gx, gy, dx, dy, r, f
+    real(dp), intent(out) :: h(nt), dhdx(nt), dhdy(nt)
+    integer(ip) :: i, k, j, s, t, colour, kself, kend
+    real(dp) :: acc, gx, gy, dx, dy, r, w, f, vi
 
-    !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(k, j, acc, gx, gy, dx, dy, r, f)
-    do i = 1, nt
-      acc = 0.0_dp
-      gx = 0.0_dp
-      gy = 0.0_dp
-      do k = nstart(i), nstart(i) + counts(i) - 1
-        j = nbr(k)
-        dx = x(i) - x(j)
-        dy = y(i) - y(j)
-        r = sqrt(dx * dx + dy * dy)
-        acc = acc + vol(j) * depth_weight(kern, r)
-        f = vol(j) * gradient_factor(kern, r)
-        gx = gx + f * dx
-        gy = gy + f * dy
+    h = 0.0_dp
+    dhdx = 0.0_dp
+    dhdy = 0.0_dp
+    do colour = 1, 2
+      !$omp parallel do schedule(dynamic) if(nt >= min_pair_targets) &
+      !$omp private(t, i, k, j, kself, kend, acc, gx, gy, dx, dy, r, w, f, vi)
+      do s = colour, nstrip, 2
+        do t = strip_first(s), strip_first(s + 1) - 1
+          i = strip_members(t)
+          if (i > nt) cycle  ! listed, but no target of this sum
+          vi = vol(i)
+          acc = 0.0_dp
+          gx = 0.0_dp
+          gy = 0.0_dp
+          ! before the particle itself: pairs owned by the neighbour, unless it is no target
+          kself = nstart(i)
+          kend = nstart(i) + counts(i) - 1
+          do while (kself <= kend)
+            j = nbr(kself)
+            if (j == i) exit
+            if (j > nt) then
+              dx = x(i) - x(j)
+              dy = y(i) - y(j)
+              r = sqrt(dx * dx + dy * dy)
+              acc = acc + vol(j) * depth_weight(kern, r)
+              f = vol(j) * gradient_factor(kern, r)
+              gx = gx + f * dx
+              gy = gy + f * dy
+            end if
+            kself = kself + 1
+          end do
+          acc = acc + vi * depth_weight(kern, 0.0_dp)
+          ! from the particle itself on: owned pairs, added to both ends
+          do k = kself + 1, kend
+            j = nbr(k)
+            dx = x(i) - x(j)
+            dy = y(i) - y(j)
+            r = sqrt(dx * dx + dy * dy)
+            w = depth_weight(kern, r)
+            f = gradient_factor(kern, r)
+            acc = acc + vol(j) * w
+            gx = gx + vol(j) * f * dx
+            gy = gy + vol(j) * f * dy
+            if (j <= nt) then
+              h(j) = h(j) + vi * w
+              dhdx(j) = dhdx(j) - vi * f * dx
+              dhdy(j) = dhdy(j) - vi * f * dy
+            end if
+          end do
+          h(i) = h(i) + acc
+          dhdx(i) = dhdx(i) + gx
+          dhdy(i) = dhdy(i) + gy
+        end do
       end do
-      h(i) = acc
-      if (i <= nt_grad) then
-        dhdx(i) = gx
-        dhdy(i) = gy
-      end if
+      !$omp end parallel do
     end do
-    !$omp end parallel do
   end subroutine depth_and_gradient_sum
 
   !> Velocity gradient G_ab = dU_a/dx_b = (1/h_i) sum_j V_j (U_j - U_i)_a d_b W_ij (1/s).

@@ -218,10 +218,11 @@ def test_granular_pile_gentler_than_friction_angle_stays_at_rest_in_2d(tmp_path)
         "numerics": {"B": 4.0},
     }, tmp_path / "scene.nml")
     sim = Simulation(sc)
-    x0, y0 = sim.p.x.copy(), sim.p.y.copy()
+    order = np.argsort(sim.p.ident)  # particles are sorted by cell, at the start and during the run
+    x0, y0 = sim.p.x[order], sim.p.y[order]
     sim.run_until(2.0)
     assert sim.steps > 50
-    order = np.argsort(sim.p.ident)  # particles are re-sorted by cell during the run
+    order = np.argsort(sim.p.ident)
     assert np.max(np.abs(sim.p.x[order] - x0)) == 0.0 and np.max(np.abs(sim.p.y[order] - y0)) == 0.0
 
 

@@ -105,17 +105,25 @@ def test_depth_at_points_equals_particle_depth_sum(rng, dims):
     np.testing.assert_allclose(got, (vol * poly6(r, 0.7, dims)).sum(1), rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("dims", [1, 2])
-def test_depth_of_the_fused_pass_equals_the_depth_sum_bit_for_bit(rng, dims):
-    """The step uses the fused pass, start-up and diagnostics the depth sum: they must agree
-    exactly (the gradient of the fused pass is checked against brute force above)."""
-    x, y, vol, _, _ = particles(rng, dims, 400)
-    nt = 380
-    kern = engine.Kernel("poly6", dims, 0.6)
+
+
+def test_pairs_once_sum_is_the_same_on_one_and_two_threads(rng):
+    """Each pair is evaluated once and scattered to both ends; the strips' two colours fix
+    the order in which every particle receives its contributions, whatever the threads."""
+    n, nt = 12000, 11000  # the last 1000 are no targets (like ghosts and periodic copies)
+    x, y = rng.uniform(0, 30, n), rng.uniform(0, 12, n)
+    vol = rng.uniform(0.5, 1.5, n) * 0.01
+    kern = engine.Kernel("poly6", 2, 0.3)
     nb = engine.Neighbours()
     nb.build(x, y, nt, kern.support)
-    h1 = np.zeros(nt)
-    engine.depth_sum(nb, vol, kern, h1, nt=nt)
-    h2, gx2, gy2 = np.zeros(nt), np.zeros(nt), np.zeros(nt)
-    engine.depth_and_gradient_sum(nb, vol, kern, h2, gx2, gy2, nt)
-    np.testing.assert_array_equal(h1, h2)
+    out = []
+    try:
+        for threads in (1, 2):
+            engine.set_threads(threads)
+            h, gx, gy = np.zeros(nt), np.zeros(nt), np.zeros(nt)
+            engine.depth_and_gradient_sum(nb, vol, kern, h, gx, gy, nt)
+            out.append((h, gx, gy))
+    finally:
+        engine.set_threads(0)
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)

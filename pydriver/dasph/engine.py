@@ -78,6 +78,9 @@ class Neighbours:
         self.cell_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
+        self.strip_first = np.zeros(2, np.int32)   # strips for the pairs-once sums
+        self.strip_members = np.zeros(1, np.int32)
+        self.nstrip = 0
         self.nbr = np.zeros(1024, np.int32)
         self.n = 0
         self.nt = 0
@@ -132,6 +135,20 @@ class Neighbours:
                 break
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
+        self._strips(nt, support)
+
+    def _strips(self, nt: int, support: float) -> None:
+        """Targets grouped by strips of cell rows (binning::build_strips)."""
+        nfirst = max(self.ncx, self.ncy) + 2
+        if len(self.strip_first) < nfirst:
+            self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
+        if len(self.strip_members) < nt:
+            self.strip_members = np.zeros(nt, np.int32)
+        self.nstrip = 0
+        if nt > 0:
+            self.nstrip = int(_core.build_strips(self.cell_of[:nt], self.cs, support, self.ncx, self.ncy,
+                                                 self.strip_first, self.strip_members[:nt], nt=nt,
+                                                 nfirst=len(self.strip_first)))
 
     def forget(self) -> None:
         """Drop last build's counts (the particles were permuted or replaced)."""
@@ -161,17 +178,18 @@ def _lists(nb: Neighbours, nt: int | None = None) -> dict:
 
 
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
-    """h[:nt] = sum_j V_j W(r_ij) for the first nt listed particles."""
+    """h[:nt] = sum_j V_j W(r_ij) for the first nt listed particles: the depth of the
+    step's pass (depth_and_gradient_sum), bit for bit, with the gradient discarded."""
     nt = nb.nt if nt is None else nt
-    args = _lists(nb, nt)
-    _core.depth_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], n=nb.n, **args, **kern.args())
+    depth_and_gradient_sum(nb, vol, kern, h, np.empty(nt), np.empty(nt), nt)
 
 
 def depth_and_gradient_sum(nb: Neighbours, vol, kern: Kernel, h, dhdx, dhdy, nt) -> None:
-    """h[:nt] and grad h[:nt] in one pass (identical to depth_sum + depth_gradient_sum)."""
+    """h[:nt] and grad h[:nt] in one pass, each pair of targets evaluated once."""
     args = _lists(nb, nt)
     _core.depth_and_gradient_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
-                                 nt_grad=nt, n=nb.n, **args, **kern.args())
+                                 nlisted=nb.nt, nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
+                                 strip_members=nb.strip_members[: nb.nt], n=nb.n, **args, **kern.args())
 
 
 def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:

@@ -161,6 +161,8 @@ class Simulation:
             if abs(self.kernel.hs - hs_old) <= tol * hs_old:
                 break
         self.neighbours_and_depth()
+        self.sort_by_cell()  # the pairs-once sums scatter: neighbours close in memory from the first step
+        self.neighbours_and_depth()
         self.l0 = self.kernel.hs
 
     # -- step pieces ---------------------------------------------------------------------------
