@@ -186,9 +186,12 @@ contains
   end subroutine build_neighbour_list
 
   !> Strips of the grid for sums that evaluate each pair once: strip s holds the cell rows
-  !> (in 1-D, the cells) (s-1) R .. s R - 1, R = the cells a support spans.  A pair's
-  !> owner is the particle listed first in cell order, so the pairs owned in strip s reach
-  !> into strips s and s + 1 only, and strips two apart never touch the same particle.
+  !> (in 1-D, the cells) (s-1) H .. s H - 1, with H at least the R cells a support spans.
+  !> A pair's owner is the particle listed first in cell order, so the pairs owned in
+  !> strip s reach into strips s and s + 1 only, and strips two apart never touch the
+  !> same particle.  H is also large enough for about max_strips strips, so that a strip
+  !> is work worth a thread's while (and two threads rarely write to one cache line); it
+  !> depends on the grid only, never on the number of threads.
   !> strip_members(strip_first(s) : strip_first(s+1) - 1) are the targets of strip s, in
   !> ascending index.
   subroutine build_strips(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
@@ -196,14 +199,12 @@ contains
     real(dp), intent(in) :: cs, support
     integer(ip), intent(out) :: nstrip
     integer(ip), intent(out) :: strip_first(*), strip_members(nt)
-    integer(ip) :: i, s, reach
+    integer, parameter :: max_strips = 128
+    integer(ip) :: i, s, lines, height
 
-    reach = ceiling(support / cs)
-    if (ncy > 1) then
-      nstrip = (ncy + reach - 1) / reach
-    else
-      nstrip = (ncx + reach - 1) / reach
-    end if
+    lines = merge(ncy, ncx, ncy > 1)
+    height = max(ceiling(support / cs), (lines + max_strips - 1) / max_strips)
+    nstrip = (lines + height - 1) / height
     strip_first(1:nstrip + 1) = 0
     do i = 1, nt
       s = strip_of(cell_of(i))
@@ -228,9 +229,9 @@ contains
     pure integer(ip) function strip_of(c)
       integer(ip), intent(in) :: c
       if (ncy > 1) then
-        strip_of = (c - 1) / ncx / reach + 1
+        strip_of = (c - 1) / ncx / height + 1
       else
-        strip_of = (c - 1) / reach + 1
+        strip_of = (c - 1) / height + 1
       end if
     end function strip_of
 
