@@ -78,7 +78,7 @@ def child(kind: str, dims: int, n: int) -> dict:
         for _ in range(3):
             sim.step()
         out["N"] = sim.p.n_fluid
-        out["pairs"] = sim.nb.ntot
+        out["pairs_owned"] = sim.nb.ntot  # each pair once: the list holds these
         out["neighbour_list_bytes_used"] = 4 * sim.nb.ntot
         out["arrays_bytes"] = engine_arrays(sim)
     else:
@@ -96,6 +96,8 @@ def child(kind: str, dims: int, n: int) -> dict:
     out["rss_end_bytes"] = proc.memory_info().rss
     out["peak_increase_bytes"] = out["peak_rss_bytes"] - rss0
     out["bytes_per_particle"] = out["peak_increase_bytes"] / out["N"]
+    if kind == "engine":  # counted after the peak was read: the count takes memory of its own
+        out["pairs"] = sim.nb.ordered_pair_count()
     return out
 
 

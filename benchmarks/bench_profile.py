@@ -34,9 +34,10 @@ from pathlib import Path
 from bench_common import (QUIET, ROOT, LoadMonitor, best_of, markdown_table, plane_scene, rewind, say, snapshot,
                           write_record)
 
-# Floating-point operations per neighbour-list entry, counted from fortran/kernel_sums.f90 and
-# kernels.f90 (sub, mul, add, fma as 1 each; sqrt and division listed apart).
-FLOPS = {"depth_and_gradient_sum": {"flops": 26, "sqrt": 1, "div": 1}}
+# Floating-point operations per owned pair (each pair once, added to both ends), counted
+# from fortran/kernel_sums.f90 and kernel_eval.inc (sub, mul, add, fma, min, max as 1 each;
+# sqrt and division listed apart).
+FLOPS = {"depth_and_gradient_sum": {"flops": 31, "sqrt": 1, "div": 1}}
 
 
 def machine_limits() -> dict:
@@ -57,19 +58,25 @@ def machine_limits() -> dict:
 
 
 def candidate_checks(nb) -> int:
-    """Distance tests of one neighbour-search pass: every particle against every
-    particle of the block of cells around its own that covers its support (7 x 7 cells
-    of a third of the support in 2-D, 7 cells in 1-D)."""
+    """Distance tests of one neighbour-search pass: every particle against the particles
+    after it in cell order within the block of cells that covers its support (7 x 7 cells
+    of a third of the support in 2-D, 7 cells in 1-D): the rest of its own row in the
+    block, and the block's rows above."""
     import math
     import numpy as np
     reach = math.ceil(nb.support / nb.cs)
-    counts = np.diff(nb.cell_start).reshape(nb.ncy, nb.ncx)
-    ry = reach if nb.ncy > 1 else 0
-    pad = np.pad(counts, ((ry, ry), (reach, reach)))
-    box = sum(pad[ry + dy: ry + dy + nb.ncy, reach + dx: reach + dx + nb.ncx]
-              for dy in range(-ry, ry + 1) for dx in range(-reach, reach + 1))
-    cells = nb.cell_of[: nb.nt] - 1
-    return int(box.ravel()[cells].sum())
+    n, ncx, ncy = nb.n, nb.ncx, nb.ncy
+    start = nb.cell_start.astype(np.int64)              # 1-based positions, one per cell + 1
+    c = nb.cell_of[:n].astype(np.int64) - 1
+    ix, iy = c % ncx, c // ncx
+    right = np.minimum(ix + reach, ncx - 1)
+    left = np.maximum(ix - reach, 0)
+    total = int(np.sum(start[right + ncx * iy + 1] - (nb.place[:n] + 1)))
+    for dy in range(1, reach + 1):
+        row = iy + dy
+        ok = row < ncy
+        total += int(np.sum(start[right[ok] + ncx * row[ok] + 1] - start[left[ok] + ncx * row[ok]]))
+    return total
 
 
 def phases(sim, snap, repeats: int) -> dict:
@@ -212,7 +219,7 @@ def scene_profile(name: str, steps: int = 300) -> dict:
     # call _core directly; everything in other files is pure Python or NumPy
     own_core_files = sum(r["tottime_ms_per_step"] for r in rows if r["function"].startswith(("engine.py",)))
     return {"scene": name, "fluid": sim.p.n_fluid, "ghosts": sim.p.n_ghost, "copies": sim.n_all - sim.p.n,
-            "pairs": sim.nb.ntot, "ms_per_step_profiled": 1e3 * wall / steps,
+            "pairs": sim.nb.ordered_pair_count(), "ms_per_step_profiled": 1e3 * wall / steps,
             "python_calls_per_step": sum(r["calls_per_step"] for r in rows),
             "ms_in_engine_wrappers": own_core_files, "top": rows[:12]}
 
@@ -277,7 +284,8 @@ def main(argv=None):
     rewind(sim, snap)
     sim.neighbours_and_depth()
     nb = sim.nb
-    pairs = nb.ntot
+    pairs = nb.ordered_pair_count()  # ordered, self included (the throughput tables' unit)
+    owned = nb.ntot                  # each pair once: what the lists hold and the sums evaluate
     cand = candidate_checks(nb)
     prof, calls = python_profile(sim, snap)
     base = baseline_phases(sim, snap)
@@ -309,23 +317,23 @@ def main(argv=None):
     for key, phase in (("depth_and_gradient_sum", "depth and gradient sum (one pass)"),):
         t = ph[1][phase]
         f = FLOPS[key]
-        ns = 1e9 * t / pairs
-        gflops = f["flops"] * pairs / t / 1e9
-        loops[key] = {"ns_per_pair": ns, "GFLOPs": gflops, "flops_per_pair": f,
+        ns = 1e9 * t / owned
+        gflops = f["flops"] * owned / t / 1e9
+        loops[key] = {"ns_per_owned_pair": ns, "ns_per_ordered_pair": 1e9 * t / pairs, "GFLOPs": gflops,
+                      "flops_per_owned_pair": f,
                       "share_of_dgemm": gflops / limits["dgemm_GFLOPs_1thread"],
-                      "index_stream_GBps": 4 * pairs / t / 1e9,
-                      "share_of_copy_bandwidth_index_only": 4 * pairs / t / 1e9 / limits["copy_GBps"],
-                      "share_of_copy_bandwidth_if_all_28B_from_memory": 28 * pairs / t / 1e9 / limits["copy_GBps"],
-                      "memory_bound_ms_index_only": 1e3 * 4 * pairs / (limits["copy_GBps"] * 1e9)}
+                      "index_stream_GBps": 4 * owned / t / 1e9,
+                      "share_of_copy_bandwidth_index_only": 4 * owned / t / 1e9 / limits["copy_GBps"],
+                      "memory_bound_ms_index_only": 1e3 * 4 * owned / (limits["copy_GBps"] * 1e9)}
     t_whole = ph[1]["neighbour search, whole (one pass, last counts)"]
-    search = {"pairs": pairs, "candidate_checks_per_pass": cand, "hit_ratio": pairs / cand,
+    search = {"pairs_owned": owned, "candidate_checks_per_pass": cand, "hit_ratio": owned / cand,
               "passes": 1, "ns_per_candidate_check": 1e9 * t_whole / cand,
               "first_build_ms": 1e3 * ph[1]["neighbour search, first build (count + fill)"]}
     asm = loop_inspection()
-    say(f"pairs {pairs:,} ({pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
+    say(f"pairs {owned:,} owned ({pairs:,} ordered, {pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
         f"per pass (hit ratio {search['hit_ratio']:.2f}), 1 pass per step, {search['ns_per_candidate_check']:.2f} ns per test")
     for key, d in loops.items():
-        say(f"{key}: {d['ns_per_pair']:.2f} ns/pair, {d['GFLOPs']:.2f} GFLOP/s = {100 * d['share_of_dgemm']:.1f} % of "
+        say(f"{key}: {d['ns_per_owned_pair']:.2f} ns per owned pair, {d['GFLOPs']:.2f} GFLOP/s = {100 * d['share_of_dgemm']:.1f} % of "
             f"dgemm ({limits['dgemm_GFLOPs_1thread']:.1f}); index stream {d['index_stream_GBps']:.2f} GB/s = "
             f"{100 * d['share_of_copy_bandwidth_index_only']:.1f} % of copy bandwidth ({limits['copy_GBps']:.1f} GB/s)")
     say(f"compiled pair loop: {asm}")

@@ -124,7 +124,7 @@ def main(argv=None):
         t1, t2 = times[name][1].best(), times[name][2].best()
         rows.append({
             "variant": name, "terms": ", ".join(sim.active), "fluid": sim.p.n_fluid, "ghosts": sim.p.n_ghost,
-            "copies": sim.n_all - sim.p.n, "pairs": sim.nb.ntot,
+            "copies": sim.n_all - sim.p.n, "pairs": sim.nb.ordered_pair_count(),
             "t1_s": t1, "t2_s": t2, "t1_blocks": times[name][1].record(), "t2_blocks": times[name][2].record(),
             "disturbed": not (times[name][1].clean() and times[name][2].clean()),
             "extra_1t_ms": 1e3 * (t1 - base1), "extra_1t_pct": 100 * (t1 / base1 - 1),

@@ -59,7 +59,6 @@ def measure(dims: int, n: int, with_baseline: bool, repeats: int, budget: float 
             rewind(sim, snap)
             engine.set_threads(th)
             out.add(timed(sim.step, k))
-            pairs.append(sim.nb.ntot)
         if with_baseline and not (rep >= repeats and tb.enough(min(repeats, 2))):
             rewind(sim, snap)
             st, pm = bl.from_simulation(sim)
@@ -68,6 +67,7 @@ def measure(dims: int, n: int, with_baseline: bool, repeats: int, budget: float 
         done = t1.enough(repeats) and t2.enough(repeats) and (not with_baseline or tb.enough(min(repeats, 2)))
         if rep + 1 >= repeats and (done or time.perf_counter() - t_start > budget):
             break
+    pairs.append(sim.nb.ordered_pair_count())  # ordered, self included, as the baseline counts
     engine.set_threads(1)
     row.update({
         "pairs": float(np.mean(pairs)), "pairs_per_particle": float(np.mean(pairs)) / sim.p.n_fluid,

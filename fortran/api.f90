@@ -22,135 +22,117 @@ subroutine max_threads(nthreads)
   !$ nthreads = omp_get_max_threads()
 end subroutine max_threads
 
-subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys)
+subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_cells_impl => build_cells
   implicit none
   integer(c_int), intent(in) :: n, ncx, ncy
   real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs
-  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), cell_members(n), place(n)
   real(c_double), intent(inout) :: xs(n), ys(n)
-  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys)
+  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
 end subroutine build_cells
 
-subroutine neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+subroutine neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
                           support, cap, nstart, nbr, counts, needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncx, ncy, cap
-  real(c_double), intent(in) :: x(n), y(n), xs(n), ys(n), xmin, ymin, cs, support
-  integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-  integer(c_int), intent(inout) :: nstart(nt + 1), nbr(cap), counts(nt)
+  integer(c_int), intent(in) :: nl, n, ncx, ncy, cap
+  real(c_double), intent(in) :: xs(n), ys(n), cs, support
+  integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+  integer(c_int), intent(inout) :: nstart(nl + 1), nbr(cap), counts(nl)
   integer(c_int), intent(out) :: needed, ntot
-  call build_neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+  call build_neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
                             support, cap, nstart, nbr, counts, needed, ntot)
 end subroutine neighbour_list
 
-subroutine build_strips(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, nfirst, strip_members)
+subroutine build_strips(nl, cell_of, cs, support, ncx, ncy, nstrip, strip_first, nfirst, strip_members)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_strips_impl => build_strips
   implicit none
-  integer(c_int), intent(in) :: nt, ncx, ncy, nfirst
-  integer(c_int), intent(in) :: cell_of(nt)
+  integer(c_int), intent(in) :: nl, ncx, ncy, nfirst
+  integer(c_int), intent(in) :: cell_of(nl)
   real(c_double), intent(in) :: cs, support
   integer(c_int), intent(out) :: nstrip
-  integer(c_int), intent(inout) :: strip_first(nfirst), strip_members(nt)
-  call build_strips_impl(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
+  integer(c_int), intent(inout) :: strip_first(nfirst), strip_members(nl)
+  call build_strips_impl(nl, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
 end subroutine build_strips
 
-subroutine depth_and_gradient_sum(nt, nlisted, n, ncap, nstrip, x, y, vol, family, dims, hs, nstart, counts, nbr, &
+! The pair sums: nt targets, nl listed particles (owned-pair lists and their strips).
+subroutine depth_and_gradient_sum(nt, nl, n, ncap, nstrip, x, y, vol, family, dims, hs, nstart, counts, nbr, &
                                   strip_first, strip_members, h, dhdx, dhdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: depth_and_gradient_sum_impl => depth_and_gradient_sum
   implicit none
-  integer(c_int), intent(in) :: nt, nlisted, n, ncap, nstrip, family, dims
+  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
-  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nlisted)
+  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
+  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
-  call depth_and_gradient_sum_impl(nt, nlisted, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
+  call depth_and_gradient_sum_impl(nt, nl, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
                                    nstrip, strip_first, strip_members, h, dhdx, dhdy)
 end subroutine depth_and_gradient_sum
 
-subroutine velocity_gradient_sum(nt, n, ncap, x, y, u, v, vol, h, family, dims, hs, nstart, counts, nbr, &
-                                 dudx, dudy, dvdx, dvdy)
+subroutine velocity_gradient_sum(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, family, dims, hs, nstart, &
+                                 counts, nbr, strip_first, strip_members, dudx, dudy, dvdx, dvdy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: velocity_gradient_sum_impl => velocity_gradient_sum
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), hs
-  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
+  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
   real(c_double), intent(inout) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
-  call velocity_gradient_sum_impl(nt, n, x, y, u, v, vol, h, make_kernel(family, dims, hs), &
-                                  nstart, counts, nbr, dudx, dudy, dvdx, dvdy)
+  call velocity_gradient_sum_impl(nt, nl, n, x, y, u, v, vol, h, make_kernel(family, dims, hs), &
+                                  nstart, counts, nbr, nstrip, strip_first, strip_members, dudx, dudy, dvdx, dvdy)
 end subroutine velocity_gradient_sum
 
-subroutine viscous_sum(nt, n, ncap, x, y, u, v, vol, h, nu, family, dims, hs, nstart, counts, nbr, ax, ay)
+subroutine viscous_sum(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, nu, family, dims, hs, nstart, counts, nbr, &
+                       strip_first, strip_members, ax, ay)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: viscous_sum_impl => viscous_sum
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, family, dims
+  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu, hs
-  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
+  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
+  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call viscous_sum_impl(nt, n, x, y, u, v, vol, h, nu, make_kernel(family, dims, hs), &
-                        nstart, counts, nbr, ax, ay)
+  call viscous_sum_impl(nt, nl, n, x, y, u, v, vol, h, nu, make_kernel(family, dims, hs), &
+                        nstart, counts, nbr, nstrip, strip_first, strip_members, ax, ay)
 end subroutine viscous_sum
 
-subroutine fluid_mean_depth(i0, i1, nt, n, ncap, nfluid, x, y, h, family, dims, hs, nstart, counts, nbr, hbar)
+! The point sums search the cells of build_cells directly.
+subroutine fluid_mean_depth(i0, i1, n, nfluid, x, y, h, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
+                            cell_members, family, dims, hs, hbar)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: fluid_mean_depth_impl => fluid_mean_depth
   implicit none
-  integer(c_int), intent(in) :: i0, i1, nt, n, ncap, nfluid, family, dims
-  real(c_double), intent(in) :: x(n), y(n), h(nt), hs
-  integer(c_int), intent(in) :: nstart(nt), counts(nt), nbr(ncap)
+  integer(c_int), intent(in) :: i0, i1, n, nfluid, ncx, ncy, family, dims
+  real(c_double), intent(in) :: x(n), y(n), h(nfluid), xs(n), ys(n), xmin, ymin, cs, hs
+  integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
   real(c_double), intent(inout) :: hbar(i1 - i0 + 1)
-  call fluid_mean_depth_impl(i0, i1, nt, n, nfluid, x, y, h, make_kernel(family, dims, hs), &
-                             nstart, counts, nbr, hbar)
+  call fluid_mean_depth_impl(i0, i1, n, nfluid, x, y, h, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
+                             cell_members, make_kernel(family, dims, hs), hbar)
 end subroutine fluid_mean_depth
 
-subroutine depth_at_points(np, px, py, n, x, y, xs, ys, vol, family, dims, hs, xmin, ymin, cs, ncx, ncy, &
-                           cell_start, cell_members, hp)
+subroutine depth_at_points(np, px, py, n, vol, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                           family, dims, hs, hp)
   ! Kernel-sum depth at arbitrary points (grids for error norms and deposit maps).
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use kernels, only: kernel_t, make_kernel, depth_weight
-  use binning, only: gather_neighbours
+  use kernels, only: make_kernel
+  use kernel_sums, only: depth_at_points_impl => depth_at_points
   implicit none
-  integer(c_int), intent(in) :: np, n, family, dims, ncx, ncy
-  real(c_double), intent(in) :: px(np), py(np), x(n), y(n), xs(n), ys(n), vol(n), hs, xmin, ymin, cs
+  integer(c_int), intent(in) :: np, n, ncx, ncy, family, dims
+  real(c_double), intent(in) :: px(np), py(np), vol(n), xs(n), ys(n), xmin, ymin, cs, hs
   integer(c_int), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
   real(c_double), intent(inout) :: hp(np)
-  type(kernel_t) :: kern
-  integer(c_int) :: p, m, k, j
-  integer(c_int), allocatable :: buf(:)
-  real(c_double) :: acc
-
-  kern = make_kernel(family, dims, hs)
-  !$omp parallel private(buf, m, k, j, acc) if(np >= 1000)
-  allocate(buf(65))
-  !$omp do schedule(static)
-  do p = 1, np
-    do
-      call gather_neighbours(px(p), py(p), n, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
-                             cell_members, kern%support, int(size(buf) - 1, c_int), buf, m)
-      if (m < size(buf)) exit
-      deallocate(buf)
-      allocate(buf(2 * m + 1))
-    end do
-    acc = 0.0_c_double
-    do k = 1, m
-      j = buf(k)
-      acc = acc + vol(j) * depth_weight(kern, hypot(px(p) - x(j), py(p) - y(j)))
-    end do
-    hp(p) = acc
-  end do
-  !$omp end do
-  !$omp end parallel
+  call depth_at_points_impl(np, px, py, n, vol, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, cell_members, &
+                            make_kernel(family, dims, hs), hp)
 end subroutine depth_at_points
 
 subroutine bed_slope(n, s, m, s0, ds, theta_tab, sin_t, cos_t)

@@ -1,27 +1,33 @@
 !> Neighbour binning: cell lists of side about a third of the kernel support, built by
-!> a counting sort, and per-particle neighbour lists in slots of one array.
+!> a counting sort, and neighbour lists that hold every pair once, in slots of one array.
 !>
 !> Particles are binned on a regular grid of `ncx * ncy` cells (ncy = 1 in 1-D,
 !> where every y is zero).  `cell_start(c) .. cell_start(c+1)-1` indexes the
-!> particles of cell c in `cell_members`, so each cell is one contiguous range, and
-!> `xs, ys` hold the coordinates in that order, so that the distance tests read
-!> memory contiguously.  Cells of one grid row are consecutive, so the cells a
-!> particle has to search in one row are one contiguous range too.
+!> particles of cell c in `cell_members`, each cell's in ascending index; `xs, ys`
+!> hold the coordinates in that order (so that the distance tests read memory
+!> contiguously) and `place(i)` is particle i's position in it.  Cells of one grid row
+!> are consecutive, so the cells searched in one row are one contiguous range.
 !> A pair is a neighbour pair when r < support.  Cells of a third of the support
 !> (enlarged by a relative 1e-12 so that rounding in the cell index can never put a
 !> pair one cell further apart) make the searched block 7 x 7 cells, 5.4 support^2
 !> instead of the 9 support^2 of 3 x 3 full cells: 40 % fewer distance tests (in 1-D
 !> 2.3 instead of 3 supports).  Measured at 1e5 particles in 2-D (B = 4): full cells
-!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7.  Pairs exactly at
-!> r = support are excluded everywhere, matching the kernels, which are zero there.
+!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7.
+!> Each pair is listed once, by its owner, the particle that comes first in cell order:
+!> a particle searches only the later members of its own cell and the cells after it
+!> (the rest of its row within reach and the rows above), half the block.
+!> Pairs exactly at r = support are excluded everywhere, matching the kernels, which are
+!> zero there.
 module binning
   use dasph_kinds, only: dp, ip, lp
   use parallel_thresholds, only: min_pair_targets
   implicit none
   private
-  public :: cell_side, build_cells, gather_neighbours, build_neighbour_list, build_strips
+  public :: cell_side, build_cells, stencil_ranges, build_neighbour_list, build_strips
 
   integer, parameter, public :: cells_per_support = 3
+  !> most contiguous ranges of cell order a search visits (one per row of the block)
+  integer, parameter, public :: max_ranges = 2 * cells_per_support + 1
 
 contains
 
@@ -32,16 +38,16 @@ contains
     cs = support / cells_per_support * (1.0_dp + 1.0e-12_dp)
   end function cell_side
 
-  !> Cell of each particle, the cell-ordered particle list (counting sort, O(N)) and
-  !> the coordinates in that order.
-  subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys)
+  !> Cell of each particle, the cell-ordered particle list (counting sort, O(N)), the
+  !> coordinates in that order and each particle's place in it.
+  subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
     integer(ip), intent(in) :: n, ncx, ncy
     real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs
     integer(ip), intent(out) :: cell_of(n)
     integer(ip), intent(out) :: cell_start(ncx * ncy + 1)
-    integer(ip), intent(out) :: cell_members(n)
+    integer(ip), intent(out) :: cell_members(n), place(n)
     real(dp), intent(out) :: xs(n), ys(n)
-    integer(ip) :: i, c, ix, iy, ncell, k
+    integer(ip) :: i, c, ix, iy, ncell
     real(dp) :: inv_cs
 
     ncell = ncx * ncy
@@ -58,89 +64,112 @@ contains
     do c = 1, ncell
       cell_start(c + 1) = cell_start(c + 1) + cell_start(c)
     end do
-    ! Fill in particle order so each cell lists its particles in ascending index.
-    block
-      integer(ip), allocatable :: fill(:)
-      allocate(fill(ncell))
-      fill(:) = cell_start(1:ncell)
-      do i = 1, n
-        c = cell_of(i)
-        cell_members(fill(c)) = i
-        fill(c) = fill(c) + 1
-      end do
-    end block
-    do k = 1, n
-      xs(k) = x(cell_members(k))
-      ys(k) = y(cell_members(k))
+    ! Fill in particle order so each cell lists its particles in ascending index
+    ! (cell_start(c) is the fill pointer meanwhile: one array less).
+    do i = 1, n
+      c = cell_of(i)
+      place(i) = cell_start(c)
+      cell_start(c) = cell_start(c) + 1
+    end do
+    ! cell_start(c) is now the start of cell c + 1: shift back
+    do c = ncell, 2, -1
+      cell_start(c) = cell_start(c - 1)
+    end do
+    cell_start(1) = 1
+    do i = 1, n
+      cell_members(place(i)) = i
+      xs(place(i)) = x(i)
+      ys(place(i)) = y(i)
     end do
   end subroutine build_cells
 
-  !> Particles within `support` of the point (px, py), in ascending cell order.  Writes
-  !> at most `cap` indices to buf (whose last entry, buf(cap + 1), is scratch); m
-  !> returns the number found (which may exceed cap).
-  pure subroutine gather_neighbours(px, py, n, xs, ys, xmin, ymin, cs, ncx, ncy, &
-                                    cell_start, cell_members, support, cap, buf, m)
-    real(dp), intent(in) :: px, py, xmin, ymin, cs, support
-    integer(ip), intent(in) :: n, ncx, ncy, cap
-    real(dp), intent(in) :: xs(n), ys(n)
-    integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-    integer(ip), intent(inout) :: buf(cap + 1)
-    integer(ip), intent(out) :: m
-    integer(ip) :: ix, iy, jy, jx0, jx1, k, reach
-    real(dp) :: dx, dy, s2, inv_cs
+  !> The contiguous ranges ka(r) .. kb(r) of cell order that hold the particles of the
+  !> cells within `reach` cells of cell (ix, iy): one per grid row, nr of them.
+  pure subroutine stencil_ranges(ix, iy, reach, ncx, ncy, cell_start, nr, ka, kb)
+    integer(ip), intent(in) :: ix, iy, reach, ncx, ncy
+    integer(ip), intent(in) :: cell_start(ncx * ncy + 1)
+    integer(ip), intent(out) :: nr, ka(max_ranges), kb(max_ranges)
+    integer(ip) :: jx0, jx1, jy
 
-    inv_cs = 1.0_dp / cs
-    s2 = support * support
-    reach = ceiling(support * inv_cs)
-    ix = int(floor((px - xmin) * inv_cs))
-    iy = int(floor((py - ymin) * inv_cs))
+    nr = 0
     jx0 = max(ix - reach, 0)
     jx1 = min(ix + reach, ncx - 1)
-    m = 0
     if (jx0 > jx1) return
     do jy = max(iy - reach, 0), min(iy + reach, ncy - 1)
+      nr = nr + 1
+      ka(nr) = cell_start(jx0 + ncx * jy + 1)
+      kb(nr) = cell_start(jx1 + ncx * jy + 2) - 1
+    end do
+  end subroutine stencil_ranges
+
+  !> The particles after particle i in cell order within `support` of it (its owned
+  !> pairs).  Writes at most `cap` indices to buf (whose last entry, buf(cap + 1), is
+  !> scratch); m returns the number found (which may exceed cap).
+  pure subroutine gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
+                               reach, support, cap, buf, m)
+    integer(ip), intent(in) :: i, n, ncx, ncy, reach, cap
+    real(dp), intent(in) :: xs(n), ys(n), support
+    integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+    integer(ip), intent(inout) :: buf(cap + 1)
+    integer(ip), intent(out) :: m
+    integer(ip) :: ix, iy, k, r, nr, ka(max_ranges), kb(max_ranges)
+    real(dp) :: px, py, dx, dy, s2
+
+    s2 = support * support
+    px = xs(place(i))
+    py = ys(place(i))
+    ix = mod(cell_of(i) - 1, ncx)
+    iy = (cell_of(i) - 1) / ncx
+    call stencil_ranges(ix, iy, reach, ncx, ncy, cell_start, nr, ka, kb)
+    m = 0
+    do r = 1, nr
+      ! rows below i's own lie before it in cell order (empty), its own row from the
+      ! particle after it on, the rows above whole
+      ka(r) = max(ka(r), place(i) + 1)
       ! Branch-free append: every candidate is written at the next free place (or the
       ! scratch entry once buf is full) and kept only if it is close enough; an
       ! accept-or-reject branch taken a third of the time is mispredicted too often.
-      do k = cell_start(jx0 + ncx * jy + 1), cell_start(jx1 + ncx * jy + 2) - 1
+      do k = ka(r), kb(r)
         dx = px - xs(k)
         dy = py - ys(k)
         buf(min(m, cap) + 1) = cell_members(k)
         m = m + merge(1_ip, 0_ip, dx * dx + dy * dy < s2)
       end do
     end do
-  end subroutine gather_neighbours
+  end subroutine gather_owned
 
-  !> Neighbour lists of the first nt particles among all n (self included), in slots:
-  !> nbr(nstart(i) : nstart(i) + counts(i) - 1) are the neighbours of i, ascending by
-  !> cell; a slot is some entries longer than its list, so that next step's lists, which
-  !> differ little, fit in one pass without a counting pass or a compaction.
+  !> Owned-pair lists of the first nl particles among all n, in slots:
+  !> nbr(nstart(i) : nstart(i) + counts(i) - 1) are the particles after i in cell order
+  !> within support of it, ascending by cell.  A slot is some entries longer than its
+  !> list, so that next step's lists, which differ little, fit in one pass without a
+  !> counting pass or a compaction.
   !> If on entry counts(1) >= 0, counts holds last step's numbers and sizes the slots;
   !> otherwise a counting pass finds them first.  A slot that overflows leaves its exact
   !> count behind, so a second pass always fits.
   !> On return, needed > cap means nbr is too small (the lists are unusable; the caller
   !> grows nbr and calls again, with the counts now known), ntot is the number of pairs,
   !> or -1 when the slots would overflow 32-bit indices.
-  subroutine build_neighbour_list(nt, n, x, y, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &
+  subroutine build_neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, &
                                   cell_members, support, cap, nstart, nbr, counts, needed, ntot)
-    integer(ip), intent(in) :: nt, n, ncx, ncy, cap
-    real(dp), intent(in) :: x(n), y(n), xs(n), ys(n), xmin, ymin, cs, support
-    integer(ip), intent(in) :: cell_start(ncx * ncy + 1), cell_members(n)
-    integer(ip), intent(out) :: nstart(nt + 1)
-    integer(ip), intent(inout) :: nbr(cap), counts(nt)
+    integer(ip), intent(in) :: nl, n, ncx, ncy, cap
+    real(dp), intent(in) :: xs(n), ys(n), cs, support
+    integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+    integer(ip), intent(out) :: nstart(nl + 1)
+    integer(ip), intent(inout) :: nbr(cap), counts(nl)
     integer(ip), intent(out) :: needed, ntot
-    integer(ip) :: i, m, overflow, attempt, nothing(1)
+    integer(ip) :: i, m, overflow, attempt, reach, nothing(1)
     integer(lp) :: total
 
     needed = 0
     ntot = 0
     nstart(1) = 1
-    if (nt == 0) return
+    if (nl == 0) return
+    reach = ceiling(support / cs)
     if (counts(1) < 0) then
-      !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m, nothing)
-      do i = 1, nt
-        call gather_neighbours(x(i), y(i), n, xs, ys, xmin, ymin, cs, ncx, ncy, &
-                               cell_start, cell_members, support, 0_ip, nothing, m)
+      !$omp parallel do schedule(static) if(nl >= min_pair_targets) private(m, nothing)
+      do i = 1, nl
+        call gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
+                          reach, support, 0_ip, nothing, m)
         counts(i) = m
       end do
       !$omp end parallel do
@@ -148,7 +177,7 @@ contains
 
     do attempt = 1, 2
       total = 0
-      do i = 1, nt
+      do i = 1, nl
         total = total + slot_size(counts(i))
       end do
       if (total > int(huge(1_ip), lp) - 1) then
@@ -157,16 +186,15 @@ contains
       end if
       needed = int(total, ip)
       if (needed > cap) return
-      do i = 1, nt
+      do i = 1, nl
         nstart(i + 1) = nstart(i) + slot_size(counts(i))
       end do
       overflow = 0
-      ! a slot of size s holds s - 1 neighbours and the scratch entry of gather_neighbours
-      !$omp parallel do schedule(static) if(nt >= min_pair_targets) private(m) reduction(+:overflow)
-      do i = 1, nt
-        call gather_neighbours(x(i), y(i), n, xs, ys, xmin, ymin, cs, ncx, ncy, &
-                               cell_start, cell_members, support, nstart(i + 1) - nstart(i) - 1, &
-                               nbr(nstart(i)), m)
+      ! a slot of size s holds s - 1 neighbours and the scratch entry of gather_owned
+      !$omp parallel do schedule(static) if(nl >= min_pair_targets) private(m) reduction(+:overflow)
+      do i = 1, nl
+        call gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
+                          reach, support, nstart(i + 1) - nstart(i) - 1, nbr(nstart(i)), m)
         if (m > nstart(i + 1) - nstart(i) - 1) overflow = overflow + 1
         counts(i) = m
       end do

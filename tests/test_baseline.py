@@ -56,7 +56,7 @@ def test_sums_equal_the_engine_on_random_particles(rng, dims):
     engine.viscous_sum(nb, u, v, vol, h, nu, kern, ax, ay, n)
 
     pr = bl.Pairs(x, y, hs, dims)
-    assert pr.count_ordered() == nb.ntot
+    assert pr.count_ordered() == nb.ordered_pair_count()
     h_ref = bl.depth(pr, vol)
     close(h, h_ref)
     gx_ref, gy_ref = bl.depth_gradient(pr, vol)
@@ -122,7 +122,7 @@ def test_steps_equal_the_engine_on_a_disordered_layer(rng, dims, n, B):
         dt = sim.step()
         dt_ref = bl.step(st, pm)
         assert dt == pytest.approx(dt_ref, rel=RTOL)
-        assert st.pairs == sim.nb.ntot
+        assert st.pairs == sim.nb.ordered_pair_count()
         close(p.h[:nf], st.h)
         close(sim.ax, st.ax)
         close(p.u[:nf], st.u)

@@ -83,31 +83,27 @@ def test_rebuild_from_last_counts_equals_brute_force_also_when_slots_overflow(rn
 
 
 @pytest.mark.parametrize("dims", [1, 2])
-def test_owned_pairs_reach_only_the_next_strip(rng, dims):
-    """The pairs-once sums rely on this: a pair is owned by the particle listed first in
-    cell order (the entries from itself on, in its list), and the owned pairs of strip s
-    reach strips s and s + 1 only, so strips of one colour touch disjoint particles."""
+def test_every_pair_is_owned_once_and_reaches_only_the_next_strip(rng, dims):
+    """The pair sums rely on this: each pair r < support is listed once, by the particle
+    that comes first in cell order, and the pairs owned in strip s reach strips s and
+    s + 1 only, so strips of one colour touch disjoint particles."""
     n, nt, support = 3000, 2700, 0.35
     x = rng.uniform(0, 12, n)
     y = np.zeros(n) if dims == 1 else rng.uniform(-3, 3, n)
     nb = Neighbours()
     nb.build(x, y, nt, support)
-    members = nb.strip_members[:nt]
+    members = nb.strip_members[:n]
     first = nb.strip_first[: nb.nstrip + 1] - 1
-    assert np.array_equal(np.sort(members), np.arange(1, nt + 1))  # every target in one strip
-    strip = np.empty(nt, int)
+    assert np.array_equal(np.sort(members), np.arange(1, n + 1))  # every particle in one strip
+    strip = np.empty(n, int)
     for s in range(nb.nstrip):
         block = members[first[s]: first[s + 1]]
         assert np.all(np.diff(block) > 0)  # ascending index within a strip
         strip[block - 1] = s
-    i, j = nb.pairs()
-    owners, seen = [], set()
-    for a in range(nt):  # the entries of a's list from a itself on
-        row = j[i == a]
-        k = int(np.nonzero(row == a)[0][0])
-        owners += [(a, b) for b in row[k + 1:] if b < nt]
-    for a, b in owners:
-        assert strip[b] - strip[a] in (0, 1)
-        seen.add((min(a, b), max(a, b)))
-    both = {(min(a, b), max(a, b)) for a, b in zip(i.tolist(), j.tolist()) if a != b and b < nt}
-    assert len(owners) == len(seen) == len(both)  # every pair of targets owned exactly once
+    a, b = nb.owned_pairs()
+    assert np.all(np.isin(strip[b] - strip[a], (0, 1)))
+    owned = set(zip(np.minimum(a, b).tolist(), np.maximum(a, b).tolist()))
+    assert len(owned) == len(a)  # no pair twice
+    dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+    ii, jj = np.nonzero(np.triu(dx * dx + dy * dy < support * support, k=1))
+    assert owned == set(zip(ii.tolist(), jj.tolist()))

@@ -107,11 +107,12 @@ def test_depth_at_points_equals_particle_depth_sum(rng, dims):
 
 
 
-def test_pairs_once_sum_is_the_same_on_one_and_two_threads(rng):
+def test_pair_sums_are_the_same_on_one_and_two_threads(rng):
     """Each pair is evaluated once and scattered to both ends; the strips' two colours fix
     the order in which every particle receives its contributions, whatever the threads."""
     n, nt = 12000, 11000  # the last 1000 are no targets (like ghosts and periodic copies)
     x, y = rng.uniform(0, 30, n), rng.uniform(0, 12, n)
+    u, v = rng.normal(0, 1, n), rng.normal(0, 1, n)
     vol = rng.uniform(0.5, 1.5, n) * 0.01
     kern = engine.Kernel("poly6", 2, 0.3)
     nb = engine.Neighbours()
@@ -122,7 +123,11 @@ def test_pairs_once_sum_is_the_same_on_one_and_two_threads(rng):
             engine.set_threads(threads)
             h, gx, gy = np.zeros(nt), np.zeros(nt), np.zeros(nt)
             engine.depth_and_gradient_sum(nb, vol, kern, h, gx, gy, nt)
-            out.append((h, gx, gy))
+            grad = tuple(np.zeros(nt) for _ in range(4))
+            engine.velocity_gradient_sum(nb, u, v, vol, h, kern, grad, nt)
+            ax, ay = np.zeros(nt), np.zeros(nt)
+            engine.viscous_sum(nb, u, v, vol, h, 0.1, kern, ax, ay, nt)
+            out.append((h, gx, gy, *grad, ax, ay))
     finally:
         engine.set_threads(0)
     for a, b in zip(*out):

@@ -64,21 +64,26 @@ def cell_side(support: float) -> float:
 
 
 class Neighbours:
-    """Cell lists and neighbour lists for one particle set.  The neighbours of target i
-    (zero-based) are nbr[nstart[i] - 1 : nstart[i] - 1 + counts[i]] (one-based indices):
-    each list sits in a slot a little longer than itself, so that the next step's lists
-    fit in place (binning::build_neighbour_list)."""
+    """Cell lists and owned-pair lists for one particle set.
+
+    Every particle (targets, ghosts and periodic copies alike) lists the particles after
+    it in cell order within the support, so each pair is listed once, by its owner:
+    particle i's (zero-based) are nbr[nstart[i] - 1 : nstart[i] - 1 + counts[i]] (one-based
+    indices), in a slot a little longer than the list, so that the next step's lists fit
+    in place (binning::build_neighbour_list).  The targets are the first nt particles:
+    the pair sums fill them only."""
 
     max_cells_per_particle = 16  # beyond this the cells are enlarged (sparse, far-flung sets)
 
     def __init__(self):
         self.cell_of = np.zeros(0, np.int32)
         self.cell_members = np.zeros(0, np.int32)
+        self.place = np.zeros(0, np.int32)
         self.xs, self.ys = np.zeros(0), np.zeros(0)  # coordinates in cell order
         self.cell_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
-        self.strip_first = np.zeros(2, np.int32)   # strips for the pairs-once sums
+        self.strip_first = np.zeros(2, np.int32)   # strips for the pair sums
         self.strip_members = np.zeros(1, np.int32)
         self.nstrip = 0
         self.nbr = np.zeros(1024, np.int32)
@@ -105,6 +110,7 @@ class Neighbours:
         if len(self.cell_of) != n:
             self.cell_of = np.zeros(n, np.int32)
             self.cell_members = np.zeros(n, np.int32)
+            self.place = np.zeros(n, np.int32)
             self.xs, self.ys = np.zeros(n), np.zeros(n)
         self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support)
         ncell = self.ncx * self.ncy
@@ -112,42 +118,44 @@ class Neighbours:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
         self.cell_start = self.cell_start_buf[: ncell + 1]
         _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
-                          self.cell_of, self.cell_start, self.cell_members, self.xs, self.ys, n=n)
+                          self.cell_of, self.cell_start, self.cell_members, self.xs, self.ys, self.place, n=n)
         self.x, self.y, self.n, self.support = x, y, n, support
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
-        """Neighbour lists (r < support) of the first nt particles among all of x, y.
-        Last build's neighbour counts (kept in self.counts) size the lists, so they are
-        usually gathered in one pass; forget() makes the next build count first."""
+        """Owned-pair lists (r < support) of all of x, y, for sums over the first nt.
+        Last build's counts (kept in self.counts) size the lists, so they are usually
+        gathered in one pass; forget() makes the next build count first."""
         require(x, y)
         self.bin(x, y, support)
-        if len(self.nstart) != nt + 1:
-            self.nstart = np.zeros(nt + 1, np.int32)
-            self.counts = np.full(max(nt, 1), -1, np.int32)
+        n = self.n
+        if len(self.nstart) != n + 1:
+            self.nstart = np.zeros(n + 1, np.int32)
+            self.counts = np.full(max(n, 1), -1, np.int32)
         while True:
-            needed, ntot = _core.neighbour_list(x, y, self.xs, self.ys, self.xmin, self.ymin, self.cs, self.ncx,
+            needed, ntot = _core.neighbour_list(self.xs, self.ys, self.place, self.cell_of, self.cs, self.ncx,
                                                 self.ncy, self.cell_start, self.cell_members, support,
-                                                self.nstart, self.nbr, self.counts[:nt],
-                                                nt=nt, n=self.n, cap=len(self.nbr))
+                                                self.nstart, self.nbr, self.counts[:n],
+                                                nl=n, n=n, cap=len(self.nbr))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
             if needed <= len(self.nbr):
                 break
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
-        self._strips(nt, support)
+        self._strips(support)
 
-    def _strips(self, nt: int, support: float) -> None:
-        """Targets grouped by strips of cell rows (binning::build_strips)."""
+    def _strips(self, support: float) -> None:
+        """Listed particles grouped by strips of cell rows (binning::build_strips)."""
+        n = self.n
         nfirst = max(self.ncx, self.ncy) + 2
         if len(self.strip_first) < nfirst:
             self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
-        if len(self.strip_members) < nt:
-            self.strip_members = np.zeros(nt, np.int32)
+        if len(self.strip_members) < n:
+            self.strip_members = np.zeros(n, np.int32)
         self.nstrip = 0
-        if nt > 0:
-            self.nstrip = int(_core.build_strips(self.cell_of[:nt], self.cs, support, self.ncx, self.ncy,
-                                                 self.strip_first, self.strip_members[:nt], nt=nt,
+        if n > 0:
+            self.nstrip = int(_core.build_strips(self.cell_of[:n], self.cs, support, self.ncx, self.ncy,
+                                                 self.strip_first, self.strip_members[:n], nl=n,
                                                  nfirst=len(self.strip_first)))
 
     def forget(self) -> None:
@@ -155,41 +163,63 @@ class Neighbours:
         self.counts[:] = -1
 
     def permute_targets(self, order: np.ndarray) -> None:
-        """Keep last build's counts in step with a permutation of the first len(order) targets."""
+        """Keep last build's counts in step with a permutation of the first len(order) particles."""
         k = len(order)
         self.counts[:k] = self.counts[:k][order]
 
+    def owned_pairs(self, first: int = 0, last: int | None = None):
+        """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
+        last = self.n if last is None else last
+        counts = self.counts[first:last]
+        a = np.repeat(np.arange(first, last), counts)
+        start = np.repeat(self.nstart[first:last] - 1, counts)
+        within = np.arange(len(a)) - np.repeat(np.cumsum(counts) - counts, counts)
+        return a, self.nbr[start + within] - 1
+
     def pairs(self):
-        """(i, j) zero-based index arrays of all listed pairs (for tests and diagnostics)."""
-        counts = self.counts[: self.nt]
-        i = np.repeat(np.arange(self.nt), counts)
-        first = np.repeat(self.nstart[: self.nt] - 1, counts)
-        within = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts)
-        j = self.nbr[first + within] - 1
+        """(i, j) zero-based index arrays of every ordered pair r < support with i a target,
+        self included (for tests and diagnostics)."""
+        a, b = self.owned_pairs()
+        t = np.arange(self.nt)
+        i = np.concatenate([t, a[a < self.nt], b[b < self.nt]])
+        j = np.concatenate([t, b[a < self.nt], a[b < self.nt]])
         return i, j
 
+    def ordered_pair_count(self, chunk: int = 200_000) -> int:
+        """len(pairs()[0]) without holding the pairs (the throughput benchmarks' unit)."""
+        total = self.nt
+        for first in range(0, self.n, chunk):
+            a, b = self.owned_pairs(first, min(first + chunk, self.n))
+            total += int(np.count_nonzero(a < self.nt) + np.count_nonzero(b < self.nt))
+        return total
 
-def _lists(nb: Neighbours, nt: int | None = None) -> dict:
-    """Neighbour-list arguments for the first nt listed particles (default: all)."""
-    nt = nb.nt if nt is None else nt
+
+def _lists(nb: Neighbours, nt: int) -> dict:
+    """Arguments of the pair sums for the first nt particles as targets."""
     if nt > nb.nt:
-        raise ValueError(f"neighbour lists cover {nb.nt} particles, {nt} requested")
-    return {"nstart": nb.nstart[:nt], "counts": nb.counts[:nt], "nbr": nb.nbr, "nt": nt, "ncap": len(nb.nbr)}
+        raise ValueError(f"neighbour lists were built for {nb.nt} targets, {nt} requested")
+    return {"nstart": nb.nstart[: nb.n], "counts": nb.counts[: nb.n], "nbr": nb.nbr, "nt": nt, "nl": nb.n,
+            "ncap": len(nb.nbr), "nstrip": nb.nstrip, "strip_first": nb.strip_first[: nb.nstrip + 1],
+            "strip_members": nb.strip_members[: nb.n], "n": nb.n}
+
+
+def _cells(nb: Neighbours) -> dict:
+    """Arguments of the point sums (the cells of the last binning)."""
+    return {"xs": nb.xs, "ys": nb.ys, "xmin": nb.xmin, "ymin": nb.ymin, "cs": nb.cs, "ncx": nb.ncx,
+            "ncy": nb.ncy, "cell_start": nb.cell_start, "cell_members": nb.cell_members, "n": nb.n}
 
 
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
-    """h[:nt] = sum_j V_j W(r_ij) for the first nt listed particles: the depth of the
-    step's pass (depth_and_gradient_sum), bit for bit, with the gradient discarded."""
+    """h[:nt] = sum_j V_j W(r_ij) for the first nt particles: the depth of the step's pass
+    (depth_and_gradient_sum), bit for bit, with the gradient discarded."""
     nt = nb.nt if nt is None else nt
     depth_and_gradient_sum(nb, vol, kern, h, np.empty(nt), np.empty(nt), nt)
 
 
 def depth_and_gradient_sum(nb: Neighbours, vol, kern: Kernel, h, dhdx, dhdy, nt) -> None:
-    """h[:nt] and grad h[:nt] in one pass, each pair of targets evaluated once."""
-    args = _lists(nb, nt)
+    """h[:nt] and grad h[:nt] in one pass, each pair evaluated once."""
     _core.depth_and_gradient_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
-                                 nlisted=nb.nt, nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
-                                 strip_members=nb.strip_members[: nb.nt], n=nb.n, **args, **kern.args())
+                                 **_lists(nb, nt), **kern.args())
 
 
 def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:
@@ -199,24 +229,23 @@ def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> Non
 
 def velocity_gradient_sum(nb: Neighbours, u, v, vol, h, kern: Kernel, grad, nt) -> None:
     """grad = (dudx, dudy, dvdx, dvdy) buffers for the first nt particles."""
-    args = _lists(nb, nt)
     dudx, dudy, dvdx, dvdy = grad
-    _core.velocity_gradient_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], n=nb.n,
+    _core.velocity_gradient_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt],
                                 dudx=dudx[:nt], dudy=dudy[:nt], dvdx=dvdx[:nt], dvdy=dvdy[:nt],
-                                **args, **kern.args())
+                                **_lists(nb, nt), **kern.args())
 
 
 def viscous_sum(nb: Neighbours, u, v, vol, h, nu, kern: Kernel, ax, ay, nt) -> None:
-    args = _lists(nb, nt)
-    _core.viscous_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], nu=nu, n=nb.n,
-                      ax=ax[:nt], ay=ay[:nt], **args, **kern.args())
+    _core.viscous_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], nu=nu, ax=ax[:nt], ay=ay[:nt],
+                      **_lists(nb, nt), **kern.args())
 
 
 def fluid_mean_depth(nb: Neighbours, i0: int, i1: int, nfluid: int, h, kern: Kernel, hbar) -> None:
     """hbar[i0:i1] (zero-based, half-open) = kernel-weighted mean depth of fluid neighbours."""
-    args = _lists(nb)
-    _core.fluid_mean_depth(i0=i0 + 1, i1=i1, nfluid=nfluid, x=nb.x, y=nb.y, h=h[: nb.nt],
-                           hbar=hbar[i0:i1], n=nb.n, **args, **kern.args())
+    if i1 <= i0:
+        return
+    _core.fluid_mean_depth(i0=i0 + 1, i1=i1, nfluid=nfluid, x=nb.x, y=nb.y, h=h[:nfluid], hbar=hbar[i0:i1],
+                           **_cells(nb), **kern.args())
 
 
 def depth_at_points(px, py, x, y, vol, kern: Kernel) -> np.ndarray:
@@ -226,7 +255,5 @@ def depth_at_points(px, py, x, y, vol, kern: Kernel) -> np.ndarray:
     nb = Neighbours()
     nb.bin(x, y, kern.support)
     hp = np.zeros(len(px))
-    _core.depth_at_points(px, py, x, y, nb.xs, nb.ys, vol, kern.family, kern.dims, kern.hs, nb.xmin, nb.ymin,
-                          nb.cs, nb.ncx, nb.ncy, nb.cell_start, nb.cell_members, hp,
-                          np=len(px), n=len(x))
+    _core.depth_at_points(px=px, py=py, vol=vol, hp=hp, np=len(px), **_cells(nb), **kern.args())
     return hp
