@@ -144,8 +144,8 @@ contains
   !> list, so that next step's lists, which differ little, fit in one pass without a
   !> counting pass or a compaction.
   !> If on entry counts(1) >= 0, counts holds last step's numbers and sizes the slots;
-  !> otherwise a counting pass finds them first.  A slot that overflows leaves its exact
-  !> count behind, so a second pass always fits.
+  !> otherwise a counting pass finds them first.  A list that outgrows its slot is
+  !> gathered again into a new slot after the others.
   !> On return, needed > cap means nbr is too small (the lists are unusable; the caller
   !> grows nbr and calls again, with the counts now known), ntot is the number of pairs,
   !> or -1 when the slots would overflow 32-bit indices.
@@ -157,7 +157,7 @@ contains
     integer(ip), intent(out) :: nstart(nl + 1)
     integer(ip), intent(inout) :: nbr(cap), counts(nl)
     integer(ip), intent(out) :: needed, ntot
-    integer(ip) :: i, m, overflow, attempt, reach, nothing(1)
+    integer(ip) :: i, m, overflow, reach, nothing(1)
     integer(lp) :: total
 
     needed = 0
@@ -175,32 +175,48 @@ contains
       !$omp end parallel do
     end if
 
-    do attempt = 1, 2
-      total = 0
-      do i = 1, nl
-        total = total + slot_size(counts(i))
-      end do
-      if (total > int(huge(1_ip), lp) - 1) then
-        ntot = -1
-        return
-      end if
-      needed = int(total, ip)
-      if (needed > cap) return
-      do i = 1, nl
-        nstart(i + 1) = nstart(i) + slot_size(counts(i))
-      end do
-      overflow = 0
-      ! a slot of size s holds s - 1 neighbours and the scratch entry of gather_owned
-      !$omp parallel do schedule(static) if(nl >= min_pair_targets) private(m) reduction(+:overflow)
-      do i = 1, nl
-        call gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
-                          reach, support, nstart(i + 1) - nstart(i) - 1, nbr(nstart(i)), m)
-        if (m > nstart(i + 1) - nstart(i) - 1) overflow = overflow + 1
-        counts(i) = m
-      end do
-      !$omp end parallel do
-      if (overflow == 0) exit  ! the second pass always fits: its slots hold the exact counts
+    total = 0
+    do i = 1, nl
+      total = total + slot_size(counts(i))
     end do
+    if (total > int(huge(1_ip), lp) - 1) then
+      ntot = -1
+      return
+    end if
+    needed = int(total, ip)
+    if (needed > cap) return
+    do i = 1, nl
+      nstart(i + 1) = nstart(i) + slot_size(counts(i))
+    end do
+    overflow = 0
+    ! a slot of size s holds s - 1 neighbours and the scratch entry of gather_owned
+    !$omp parallel do schedule(static) if(nl >= min_pair_targets) private(m) reduction(+:overflow)
+    do i = 1, nl
+      call gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
+                        reach, support, nstart(i + 1) - nstart(i) - 1, nbr(nstart(i)), m)
+      if (m > nstart(i + 1) - nstart(i) - 1) overflow = overflow + 1
+      counts(i) = m
+    end do
+    !$omp end parallel do
+    if (overflow > 0) then
+      ! The few lists that outgrew their slots (their counts are exact now) move to new
+      ! slots after the others and are gathered again; nstart(nl + 1) stays the end of
+      ! the regular slots.
+      total = nstart(nl + 1)
+      do i = 1, nl
+        if (counts(i) > nstart(i + 1) - nstart(i) - 1) then
+          if (total + counts(i) + 1 > int(cap, lp) + 1) then
+            needed = int(min(total + counts(i) + 1 + (nl - i) * 2_lp, int(huge(1_ip), lp)), ip)
+            return
+          end if
+          nstart(i) = int(total, ip)
+          total = total + counts(i) + 1
+          call gather_owned(i, n, xs, ys, place, cell_of, ncx, ncy, cell_start, cell_members, &
+                            reach, support, counts(i), nbr(nstart(i)), m)
+        end if
+      end do
+      needed = int(total - 1, ip)
+    end if
     ntot = int(sum(int(counts, lp)), ip)
 
   contains

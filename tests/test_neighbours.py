@@ -79,7 +79,10 @@ def test_rebuild_from_last_counts_equals_brute_force_also_when_slots_overflow(rn
         nb.build(np.ascontiguousarray(x), np.ascontiguousarray(y), n, support)
         i, j = nb.pairs()
         assert set(zip(i.tolist(), j.tolist())) == brute_pairs(x, y, n, support)
-        assert np.all(nb.counts[:n] < np.diff(nb.nstart))  # every list inside its slot
+        lo = nb.nstart[:n].astype(np.int64)
+        hi = lo + nb.counts[:n]
+        o = np.argsort(lo)
+        assert np.all(hi[o][:-1] <= lo[o][1:]) and hi.max() <= len(nb.nbr) + 1  # lists never overlap
 
 
 @pytest.mark.parametrize("dims", [1, 2])
