@@ -235,11 +235,11 @@ def loop_inspection() -> dict:
     except (OSError, subprocess.CalledProcessError):
         return {"available": False}
     out = {"available": True, "object": str(objs[0].relative_to(ROOT))}
-    m = re.search(r"<__kernel_sums_MOD_depth_sum\._omp_fn\.0>:(.*?)(\n\n|\Z)", asm, re.S)
+    m = re.search(r"<__kernel_sums_MOD_depth_and_gradient_sum\._omp_fn\.0>:(.*?)(\n\n|\Z)", asm, re.S)
     body = m.group(1) if m else ""
-    out["depth_sum_calls_to_depth_weight"] = len(re.findall(r"R_X86_64_PLT32\s+__kernels_MOD_depth_weight", body))
-    out["depth_sum_scalar_sqrt"] = len(re.findall(r"\bsqrtsd\b", body))
-    out["depth_sum_packed_sqrt"] = len(re.findall(r"\bvsqrtpd\b|\bsqrtpd\b", body))
+    out["depth_gradient_loop_calls"] = len(re.findall(r"R_X86_64_PLT32", body))
+    out["depth_gradient_loop_scalar_sqrt"] = len(re.findall(r"\bv?sqrtsd\b", body))
+    out["depth_gradient_loop_packed_sqrt"] = len(re.findall(r"\bvsqrtpd\b|\bsqrtpd\b", body))
     out["kernel_sums_ymm_zmm_instructions"] = len(re.findall(r"%[yz]mm\d", asm))
     cc = ROOT / "build"
     for f in cc.glob("*/compile_commands.json"):
