@@ -39,6 +39,7 @@ physics_sources = files(
   'fortran/earth_pressure.f90',
   'fortran/timestep.f90',
   'fortran/periodic.f90',
+  'fortran/basin_edge.f90',
 )
 
 fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']

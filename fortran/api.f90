@@ -135,6 +135,17 @@ subroutine depth_at_points(np, px, py, n, vol, xs, ys, xmin, ymin, cs, ncx, ncy,
                             make_kernel(family, dims, hs), hp)
 end subroutine depth_at_points
 
+subroutine hold_at_basin_edge(n, x, y, u, s_end, half_width, held)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use basin_edge, only: hold_impl => hold_at_basin_edge
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(inout) :: x(n), u(n)
+  real(c_double), intent(in) :: y(n), s_end, half_width
+  integer(c_int), intent(out) :: held
+  call hold_impl(n, x, y, u, s_end, half_width, held)
+end subroutine hold_at_basin_edge
+
 subroutine bed_slope(n, s, m, s0, ds, theta_tab, sin_t, cos_t)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use bed_profile, only: bed_slope_impl => bed_slope

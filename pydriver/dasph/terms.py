@@ -292,12 +292,7 @@ class BasinEdge(Term):
     def after_move(self, sim):
         p = sim.p
         nf = p.n_fluid
-        x, y, u = p.x[:nf], p.y[:nf], p.u[:nf]
-        out = (x < self.s_end) & (np.abs(y) > self.half)
-        if out.any():
-            self.held += int(out.sum())  # hold events over the run
-            x[out] = self.s_end
-            np.maximum(u, 0.0, out=u, where=out)
+        self.held += engine._core.hold_at_basin_edge(p.x[:nf], p.y[:nf], p.u[:nf], self.s_end, self.half, n=nf)
 
 
 def assemble_terms(sc: Scene, bed, dims: int) -> list[Term]:
