@@ -1,9 +1,11 @@
 """Wall time of the shipped scenes, run end to end at their default resolution.
 
-Each of inputs/{ritter,mangeney,lab_water,lab_sand}.nml runs through
+Each of inputs/{ritter,mangeney,lab_water,lab_sand,usgs_flume}.nml runs through
 `dasph.runner.run_scene` (snapshots and summary written, no plots, no progress
 bar) into a temporary folder, with 1 thread and with 2 threads, alternately;
-the reported time is the minimum over the repeats of the whole call.
+the reported time is the minimum over the repeats of the whole call (for the USGS
+scene: the quasi-2-D channel phase, the hand-over, the quasi-3-D phase and the
+free-field companion run; steps and particles are the main run's).
 
 Writes benchmarks/results/runs.json.
 Usage: python benchmarks/bench_runs.py [--repeats R] [scene ...]
@@ -17,7 +19,7 @@ from pathlib import Path
 
 from bench_common import QUIET, ROOT, LoadMonitor, markdown_table, say, write_record
 
-SCENES = ("ritter", "mangeney", "lab_water", "lab_sand")
+SCENES = ("ritter", "mangeney", "lab_water", "lab_sand", "usgs_flume")
 
 
 def best(runs: list[dict]) -> dict:
