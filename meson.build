@@ -40,6 +40,7 @@ physics_sources = files(
   'fortran/timestep.f90',
   'fortran/periodic.f90',
   'fortran/basin_edge.f90',
+  'fortran/barrier_impact.f90',
 )
 
 fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']

@@ -310,6 +310,26 @@ subroutine max_signal_speed(n, u, v, kx, ky, gn, h, c)
   c = max_signal_speed_impl(n, u, v, kx, ky, gn, h)
 end subroutine max_signal_speed
 
+subroutine max_speed(n, u, v, c)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use timestep, only: max_speed_impl => max_speed
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: u(n), v(n)
+  real(c_double), intent(out) :: c
+  c = max_speed_impl(n, u, v)
+end subroutine max_speed
+
+subroutine impact_forces_per_width(n, s, u, h, nlines, lines, strip, rho, alpha, force)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use barrier_impact, only: impact_impl => impact_forces_per_width
+  implicit none
+  integer(c_int), intent(in) :: n, nlines
+  real(c_double), intent(in) :: s(n), u(n), h(n), lines(nlines), strip, rho, alpha
+  real(c_double), intent(inout) :: force(nlines)
+  call impact_impl(n, s, u, h, nlines, lines, strip, rho, alpha, force)
+end subroutine impact_forces_per_width
+
 subroutine count_nonfinite(n, a, bad)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use timestep, only: count_nonfinite_impl => count_nonfinite

@@ -6,7 +6,7 @@ module timestep
   use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
   implicit none
   private
-  public :: max_signal_speed, count_nonfinite, mean_plan_spacing
+  public :: max_signal_speed, max_speed, count_nonfinite, mean_plan_spacing
 
 contains
 
@@ -26,6 +26,21 @@ contains
     end do
     !$omp end parallel do
   end function max_signal_speed
+
+  !> max_p |U_p| (m/s): the rest and settling criteria.
+  function max_speed(n, u, v) result(c)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: u(n), v(n)
+    real(dp) :: c
+    integer(ip) :: i
+
+    c = 0.0_dp
+    !$omp parallel do schedule(static) if(n >= min_pointwise) reduction(max:c)
+    do i = 1, n
+      c = max(c, sqrt(u(i) * u(i) + v(i) * v(i)))
+    end do
+    !$omp end parallel do
+  end function max_speed
 
   !> Number of non-finite entries (NaN or Inf) in a.
   function count_nonfinite(n, a) result(bad)

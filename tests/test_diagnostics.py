@@ -63,3 +63,15 @@ def test_deposit_summary_extent_peak_and_share_beside_mouth():
     total = (44 * 0.1 + 0.3 + 2 * 0.05) * gs * gs
     assert out["volume"] == pytest.approx(total)
     assert out["share_beside_mouth"] == pytest.approx(2 * 0.05 * gs * gs / total)
+
+
+def test_impact_forces_at_several_lines_equal_a_brute_force_mean_per_line(rng):
+    """All barrier lines in one pass (overlapping strips included) against NumPy means."""
+    n = 500
+    s, u, h = rng.uniform(0, 20, n), rng.normal(1, 2, n), rng.uniform(0.01, 0.5, n)
+    lines = np.array([2.0, 2.3, 7.5, 19.9, 40.0])
+    got = dg.impact_forces_per_width(s, u, h, lines, 0.8, 2000.0, 1.5)
+    for line, f in zip(lines, got):
+        inside = np.abs(s - line) < 0.4
+        want = 1.5 * 2000.0 * h[inside].mean() * np.mean(np.maximum(u[inside], 0) ** 2) if inside.any() else 0.0
+        assert f == pytest.approx(want, rel=1e-12)

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from .engine import _core
+
 
 def froude(speed, h, cos_t, g=9.81) -> float:
     """Fr = mean(|U|) / sqrt(mean(g h cos(theta))) over the given particles (eq. 45);
@@ -21,17 +23,24 @@ def froude(speed, h, cos_t, g=9.81) -> float:
     return float(speed.mean() / math.sqrt(c2)) if c2 > 0 else math.nan
 
 
-def impact_force_per_width(s, u, h, s_line, strip, rho, alpha) -> float:
+def impact_forces_per_width(s, u, h, lines, strip, rho, alpha) -> np.ndarray:
     """F/L = alpha rho mean(h) mean(U_n^2) over the particles in the strip
-    |s - s_line| < strip/2 (eqs. 3, 48-49; means, not the printed sums).  U_n is the
-    velocity normal to a barrier across the slope, u along s; only particles moving
-    toward the barrier (u > 0) load it.  0 when the strip is empty."""
-    s, u, h = (np.asarray(a, float) for a in (s, u, h))
-    inside = np.abs(s - s_line) < 0.5 * strip
-    if not inside.any():
-        return 0.0
-    un = np.maximum(u[inside], 0.0)
-    return float(alpha * rho * h[inside].mean() * np.mean(un * un))
+    |s - s_line| < strip/2 of each barrier line (eqs. 3, 48-49; means, not the printed
+    sums).  U_n is the velocity normal to a barrier across the slope, u along s; only
+    particles moving toward the barrier (u > 0) load it.  0 where a strip is empty.
+    One pass over the particles for all lines (fortran/barrier_impact.f90)."""
+    s, u, h = (np.ascontiguousarray(a, dtype=np.float64) for a in (s, u, h))
+    lines = np.ascontiguousarray(np.atleast_1d(lines), dtype=np.float64)
+    force = np.zeros(len(lines))
+    if len(lines):
+        _core.impact_forces_per_width(s, u, h, lines, float(strip), float(rho), float(alpha), force,
+                                      n=len(s), nlines=len(lines))
+    return force
+
+
+def impact_force_per_width(s, u, h, s_line, strip, rho, alpha) -> float:
+    """F/L at one barrier line (impact_forces_per_width)."""
+    return float(impact_forces_per_width(s, u, h, [s_line], strip, rho, alpha)[0])
 
 
 def spreading_angle(s, y, mouth, half_width, cutoff) -> float:

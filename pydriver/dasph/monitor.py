@@ -23,6 +23,7 @@ class Monitor:
         self.fr_lo = mo.froude_s_min if mo.froude_s_min is not None else (self.mouth - 5.0 if has_mouth else None)
         self.fr_hi = mo.froude_s_max if mo.froude_s_max is not None else (self.mouth if has_mouth else None)
         self.lines = np.asarray(mo.barrier_lines or [], float)
+        self.line_s = self.mouth + self.lines  # barrier lines along s
         self.strip = mo.barrier_strip
         self.alpha = mo.alpha if mo.alpha is not None else (1.5 if sc.material.rheology == "voellmy" else 1.0)
         self.rho = sc.material.rho
@@ -47,11 +48,12 @@ class Monitor:
         new = np.isnan(self.arrivals) & (front >= self.gauges)
         self.arrivals[new] = sim.t
         if len(self.lines):
-            for k, d in enumerate(self.lines):
-                f = dg.impact_force_per_width(s, p.u[:nf], p.h[:nf], self.mouth + d, self.strip, self.rho, self.alpha)
-                if f > self.impact_max[k]:
-                    self.impact_max[k], self.impact_time[k] = f, sim.t
-        self.peak_speed = max(self.peak_speed, float(np.sqrt(p.u[:nf] ** 2 + p.v[:nf] ** 2).max()))
+            f = dg.impact_forces_per_width(s, p.u[:nf], p.h[:nf], self.line_s, self.strip, self.rho, self.alpha)
+            higher = f > self.impact_max
+            if higher.any():
+                self.impact_max[higher] = f[higher]
+                self.impact_time[higher] = sim.t
+        self.peak_speed = max(self.peak_speed, sim.max_speed())
         if sim.t >= self.next_t - 1e-12:
             self.record(sim)
             self.next_t += self.every * max(1, int((sim.t - self.next_t) / self.every) + 1)
@@ -85,8 +87,7 @@ class Monitor:
         """Every particle slower than rest_speed, after the flow has been moving."""
         if rest_speed <= 0 or self.peak_speed < 10 * rest_speed:
             return False
-        nf = sim.p.n_fluid
-        return float(np.sqrt(sim.p.u[:nf] ** 2 + sim.p.v[:nf] ** 2).max()) < rest_speed
+        return sim.max_speed() < rest_speed
 
     # -- results ---------------------------------------------------------------------------------
     def froude_summary(self) -> dict:

@@ -163,8 +163,7 @@ class _Run:
         sim, speed = self.sim, self.sc.boundaries.settle_speed
         if sim.t >= -1e-12:
             return True
-        nf = sim.p.n_fluid
-        return speed > 0 and sim.steps >= 10 and float(np.sqrt(sim.p.u[:nf] ** 2 + sim.p.v[:nf] ** 2).max()) < speed
+        return speed > 0 and sim.steps >= 10 and sim.max_speed() < speed
 
     def action(self, bar) -> bool:
         """Do the next piece of work; False when the run is complete."""

@@ -393,6 +393,11 @@ class Simulation:
             self.hand_over()
 
     # -- diagnostics -------------------------------------------------------------------------------
+    def max_speed(self) -> float:
+        """Largest fluid speed |U| (m/s)."""
+        p, nf = self.p, self.p.n_fluid
+        return float(engine._core.max_speed(p.u[:nf], p.v[:nf], n=nf))
+
     def kinetic_energy(self) -> float:
         p, nf = self.p, self.p.n_fluid
         rho = self.sc.material.rho
