@@ -60,50 +60,45 @@ subroutine build_strips(nl, cell_of, cs, support, ncx, ncy, nstrip, strip_first,
 end subroutine build_strips
 
 ! The pair sums: nt targets, nl listed particles (owned-pair lists and their strips).
-subroutine depth_and_gradient_sum(nt, nl, n, ncap, nstrip, x, y, vol, family, dims, hs, nstart, counts, nbr, &
-                                  strip_first, strip_members, h, dhdx, dhdy)
+! with_velocity, with_viscous: 1 to compute those raw sums too (their arrays then have
+! nt entries; with 0 they may have 1 and are not touched).
+subroutine pair_sums(nt, nl, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, family, dims, hs, nstart, counts, &
+                     nbr, strip_first, strip_members, with_velocity, with_viscous, h, dhdx, dhdy, &
+                     gxx, gxy, gyx, gyy, lu, lv)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
-  use kernel_sums, only: depth_and_gradient_sum_impl => depth_and_gradient_sum
+  use kernel_sums, only: pair_sums_impl => pair_sums
   implicit none
-  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), vol(n), hs
+  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, nts, ntl, family, dims, with_velocity, with_viscous
+  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), hs
   integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
   integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
-  call depth_and_gradient_sum_impl(nt, nl, n, x, y, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
-                                   nstrip, strip_first, strip_members, h, dhdx, dhdy)
-end subroutine depth_and_gradient_sum
+  real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
+  call pair_sums_impl(nt, nl, n, x, y, u, v, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
+                      nstrip, strip_first, strip_members, with_velocity /= 0, with_viscous /= 0, nts, ntl, &
+                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv)
+end subroutine pair_sums
 
-subroutine velocity_gradient_sum(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, family, dims, hs, nstart, &
-                                 counts, nbr, strip_first, strip_members, dudx, dudy, dvdx, dvdy)
+subroutine velocity_gradient_from_sums(nt, h, gxx, gxy, gyx, gyy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use kernels, only: make_kernel
-  use kernel_sums, only: velocity_gradient_sum_impl => velocity_gradient_sum
+  use kernel_sums, only: finish_impl => velocity_gradient_from_sums
   implicit none
-  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), hs
-  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
-  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
-  real(c_double), intent(inout) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
-  call velocity_gradient_sum_impl(nt, nl, n, x, y, u, v, vol, h, make_kernel(family, dims, hs), &
-                                  nstart, counts, nbr, nstrip, strip_first, strip_members, dudx, dudy, dvdx, dvdy)
-end subroutine velocity_gradient_sum
+  integer(c_int), intent(in) :: nt
+  real(c_double), intent(in) :: h(nt)
+  real(c_double), intent(inout) :: gxx(nt), gxy(nt), gyx(nt), gyy(nt)
+  call finish_impl(nt, h, gxx, gxy, gyx, gyy)
+end subroutine velocity_gradient_from_sums
 
-subroutine viscous_sum(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, nu, family, dims, hs, nstart, counts, nbr, &
-                       strip_first, strip_members, ax, ay)
+subroutine add_viscous_acceleration(nt, nu, h, lu, lv, ax, ay)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use kernels, only: make_kernel
-  use kernel_sums, only: viscous_sum_impl => viscous_sum
+  use kernel_sums, only: add_impl => add_viscous_acceleration
   implicit none
-  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu, hs
-  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
-  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
+  integer(c_int), intent(in) :: nt
+  real(c_double), intent(in) :: nu, h(nt), lu(nt), lv(nt)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call viscous_sum_impl(nt, nl, n, x, y, u, v, vol, h, nu, make_kernel(family, dims, hs), &
-                        nstart, counts, nbr, nstrip, strip_first, strip_members, ax, ay)
-end subroutine viscous_sum
+  call add_impl(nt, nu, h, lu, lv, ax, ay)
+end subroutine add_viscous_acceleration
 
 ! The point sums search the cells of build_cells directly.
 subroutine fluid_mean_depth(i0, i1, n, nfluid, x, y, h, xs, ys, xmin, ymin, cs, ncx, ncy, cell_start, &

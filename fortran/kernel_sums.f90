@@ -1,4 +1,5 @@
-!> Kernel sums.  The sums the step needs run over the owned-pair lists of `binning`
+!> Kernel sums.  The sums the step needs run in one sweep (pair_sums) over the owned-pair
+!> lists of `binning`
 !> (the particles after i in cell order within the support: nbr(nstart(i) : nstart(i) +
 !> counts(i) - 1)): each pair is evaluated once and added to both particles (W and
 !> lap W are symmetric, grad_j W_ji = -grad_i W_ij), which on one thread takes 0.64 of
@@ -15,177 +16,157 @@
 !> cells directly (point_weight_sums).
 module kernel_sums
   use dasph_kinds, only: dp, ip
-  use parallel_thresholds, only: min_pair_targets
+  use parallel_thresholds, only: min_pair_targets, min_pointwise
   use kernels, only: kernel_t, KERNEL_GAUSSIAN
   use binning, only: stencil_ranges, max_ranges
   implicit none
   private
-  public :: depth_and_gradient_sum, velocity_gradient_sum, viscous_sum, fluid_mean_depth, depth_at_points
+  public :: pair_sums, velocity_gradient_from_sums, add_viscous_acceleration, fluid_mean_depth, depth_at_points
 
 contains
 
   ! private copies of the kernel functions, inlined into the pair loops
   include "kernel_eval.inc"
 
-  !> Depth h_i = sum_j V_j W(r_ij), self included, and depth gradient
-  !> grad h_i = sum_j V_j grad_i W_spiky(r_ij), in one pass.
-  subroutine depth_and_gradient_sum(nt, nl, n, x, y, vol, kern, nstart, counts, nbr, nstrip, strip_first, &
-                                    strip_members, h, dhdx, dhdy)
-    integer(ip), intent(in) :: nt, nl, n, nstart(nl), counts(nl), nbr(*), nstrip
+  !> Every pair sum of a step in one sweep, each pair evaluated once:
+  !>   depth            h_i = sum_j V_j W(r_ij), self included (m)
+  !>   depth gradient   grad h_i = sum_j V_j grad_i W_spiky(r_ij)
+  !> and, where asked for (with_velocity, with_viscous; otherwise the arrays may have
+  !> length 1 and are not touched), the raw sums that velocity_gradient_from_sums and
+  !> add_viscous_acceleration finish by dividing by h_i:
+  !>   S_ab = sum_j V_j (U_j - U_i)_a d_b W_ij   (gxx, gxy, gyx, gyy: a, b = x, y)
+  !>   L_a  = sum_j V_j (U_j - U_i)_a lap W_ij   (lu, lv)
+  !> A pair's terms for j follow from i's: grad_j W_ji = -grad_i W_ij, so j gets
+  !> -V_i grad_i W_ij in the gradient, V_i (U_j - U_i) grad_i W_ij in S (both signs flip)
+  !> and -V_i (U_j - U_i) lap W_ij in L.
+  subroutine pair_sums(nt, nl, n, x, y, u, v, vol, kern, nstart, counts, nbr, nstrip, strip_first, &
+                       strip_members, with_velocity, with_viscous, nts, ntl, h, dhdx, dhdy, &
+                       gxx, gxy, gyx, gyy, lu, lv)
+    integer(ip), intent(in) :: nt, nl, n, nstart(nl), counts(nl), nbr(*), nstrip, nts, ntl
     integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
-    real(dp), intent(in) :: x(n), y(n), vol(n)
+    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n)
     type(kernel_t), intent(in) :: kern
+    logical, intent(in) :: with_velocity, with_viscous
     real(dp), intent(out) :: h(nt), dhdx(nt), dhdy(nt)
+    real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: acc, gx, gy, dx, dy, r, w, f
+    real(dp) :: dx, dy, r, w, f, va, vb, du, dv
+    real(dp) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv
 
     h = vol(1:nt) * depth_weight(kern, 0.0_dp)
     dhdx = 0.0_dp
     dhdy = 0.0_dp
+    if (with_velocity) then
+      gxx(1:nt) = 0.0_dp; gxy(1:nt) = 0.0_dp; gyx(1:nt) = 0.0_dp; gyy(1:nt) = 0.0_dp
+    end if
+    if (with_viscous) then
+      lu(1:nt) = 0.0_dp; lv(1:nt) = 0.0_dp
+    end if
     do colour = 1, 2
       !$omp parallel do schedule(dynamic) if(nl >= min_pair_targets) &
-      !$omp private(t, a, b, k, acc, gx, gy, dx, dy, r, w, f)
+      !$omp private(t, a, b, k, dx, dy, r, w, f, va, vb, du, dv, acc, gx, gy, sxx, sxy, syx, syy, su, sv)
       do s = colour, nstrip, 2
         do t = strip_first(s), strip_first(s + 1) - 1
           a = strip_members(t)
-          acc = 0.0_dp
-          gx = 0.0_dp
-          gy = 0.0_dp
+          va = vol(a)
+          acc = 0.0_dp; gx = 0.0_dp; gy = 0.0_dp
+          sxx = 0.0_dp; sxy = 0.0_dp; syx = 0.0_dp; syy = 0.0_dp
+          su = 0.0_dp; sv = 0.0_dp
           do k = nstart(a), nstart(a) + counts(a) - 1
             b = nbr(k)
             if (a > nt .and. b > nt) cycle
+            vb = vol(b)
             dx = x(a) - x(b)
             dy = y(a) - y(b)
             r = sqrt(dx * dx + dy * dy)
             w = depth_weight(kern, r)
             f = gradient_factor(kern, r)
-            acc = acc + vol(b) * w
-            gx = gx + vol(b) * f * dx
-            gy = gy + vol(b) * f * dy
+            acc = acc + vb * w
+            gx = gx + vb * f * dx
+            gy = gy + vb * f * dy
             if (b <= nt) then
-              h(b) = h(b) + vol(a) * w
-              dhdx(b) = dhdx(b) - vol(a) * f * dx
-              dhdy(b) = dhdy(b) - vol(a) * f * dy
+              h(b) = h(b) + va * w
+              dhdx(b) = dhdx(b) - va * f * dx
+              dhdy(b) = dhdy(b) - va * f * dy
+            end if
+            if (with_velocity) then
+              du = (u(b) - u(a)) * f
+              dv = (v(b) - v(a)) * f
+              sxx = sxx + vb * du * dx
+              sxy = sxy + vb * du * dy
+              syx = syx + vb * dv * dx
+              syy = syy + vb * dv * dy
+              if (b <= nt) then
+                gxx(b) = gxx(b) + va * du * dx
+                gxy(b) = gxy(b) + va * du * dy
+                gyx(b) = gyx(b) + va * dv * dx
+                gyy(b) = gyy(b) + va * dv * dy
+              end if
+            end if
+            if (with_viscous) then
+              w = laplacian_weight(kern, r)
+              du = (u(b) - u(a)) * w
+              dv = (v(b) - v(a)) * w
+              su = su + vb * du
+              sv = sv + vb * dv
+              if (b <= nt) then
+                lu(b) = lu(b) - va * du
+                lv(b) = lv(b) - va * dv
+              end if
             end if
           end do
           if (a <= nt) then
             h(a) = h(a) + acc
             dhdx(a) = dhdx(a) + gx
             dhdy(a) = dhdy(a) + gy
-          end if
-        end do
-      end do
-      !$omp end parallel do
-    end do
-  end subroutine depth_and_gradient_sum
-
-  !> Velocity gradient G_ab = dU_a/dx_b = (1/h_i) sum_j V_j (U_j - U_i)_a d_b W_ij (1/s).
-  !> The pair's term for j, V_i (U_i - U_j)_a d_b W_ji, is V_i (U_j - U_i)_a d_b W_ij.
-  subroutine velocity_gradient_sum(nt, nl, n, x, y, u, v, vol, h, kern, nstart, counts, nbr, nstrip, &
-                                   strip_first, strip_members, dudx, dudy, dvdx, dvdy)
-    integer(ip), intent(in) :: nt, nl, n, nstart(nl), counts(nl), nbr(*), nstrip
-    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
-    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt)
-    type(kernel_t), intent(in) :: kern
-    real(dp), intent(out) :: dudx(nt), dudy(nt), dvdx(nt), dvdy(nt)
-    integer(ip) :: a, b, k, s, t, colour, i
-    real(dp) :: dx, dy, f, du, dv, axx, axy, ayx, ayy
-
-    dudx = 0.0_dp; dudy = 0.0_dp; dvdx = 0.0_dp; dvdy = 0.0_dp
-    do colour = 1, 2
-      !$omp parallel do schedule(dynamic) if(nl >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, f, du, dv, axx, axy, ayx, ayy)
-      do s = colour, nstrip, 2
-        do t = strip_first(s), strip_first(s + 1) - 1
-          a = strip_members(t)
-          axx = 0.0_dp; axy = 0.0_dp; ayx = 0.0_dp; ayy = 0.0_dp
-          do k = nstart(a), nstart(a) + counts(a) - 1
-            b = nbr(k)
-            if (a > nt .and. b > nt) cycle
-            dx = x(a) - x(b)
-            dy = y(a) - y(b)
-            f = gradient_factor(kern, sqrt(dx * dx + dy * dy))
-            du = (u(b) - u(a)) * f
-            dv = (v(b) - v(a)) * f
-            axx = axx + vol(b) * du * dx
-            axy = axy + vol(b) * du * dy
-            ayx = ayx + vol(b) * dv * dx
-            ayy = ayy + vol(b) * dv * dy
-            if (b <= nt) then
-              dudx(b) = dudx(b) + vol(a) * du * dx
-              dudy(b) = dudy(b) + vol(a) * du * dy
-              dvdx(b) = dvdx(b) + vol(a) * dv * dx
-              dvdy(b) = dvdy(b) + vol(a) * dv * dy
+            if (with_velocity) then
+              gxx(a) = gxx(a) + sxx; gxy(a) = gxy(a) + sxy
+              gyx(a) = gyx(a) + syx; gyy(a) = gyy(a) + syy
             end if
-          end do
-          if (a <= nt) then
-            dudx(a) = dudx(a) + axx; dudy(a) = dudy(a) + axy
-            dvdx(a) = dvdx(a) + ayx; dvdy(a) = dvdy(a) + ayy
+            if (with_viscous) then
+              lu(a) = lu(a) + su
+              lv(a) = lv(a) + sv
+            end if
           end if
         end do
       end do
       !$omp end parallel do
     end do
-    !$omp parallel do schedule(static) if(nt >= min_pair_targets)
+  end subroutine pair_sums
+
+  !> Velocity gradient G_ab = dU_a/dx_b = S_ab / h_i (1/s), in place (0 where h_i = 0).
+  subroutine velocity_gradient_from_sums(nt, h, gxx, gxy, gyx, gyy)
+    integer(ip), intent(in) :: nt
+    real(dp), intent(in) :: h(nt)
+    real(dp), intent(inout) :: gxx(nt), gxy(nt), gyx(nt), gyy(nt)
+    integer(ip) :: i
+    real(dp) :: c
+
+    !$omp parallel do schedule(static) if(nt >= min_pointwise) private(c)
+    do i = 1, nt
+      c = merge(1.0_dp / max(h(i), tiny(1.0_dp)), 0.0_dp, h(i) > 0.0_dp)
+      gxx(i) = gxx(i) * c; gxy(i) = gxy(i) * c
+      gyx(i) = gyx(i) * c; gyy(i) = gyy(i) * c
+    end do
+    !$omp end parallel do
+  end subroutine velocity_gradient_from_sums
+
+  !> Adds the Newtonian viscous acceleration nu L_a / h_i (m/s^2; nothing where h_i = 0).
+  subroutine add_viscous_acceleration(nt, nu, h, lu, lv, ax, ay)
+    integer(ip), intent(in) :: nt
+    real(dp), intent(in) :: nu, h(nt), lu(nt), lv(nt)
+    real(dp), intent(inout) :: ax(nt), ay(nt)
+    integer(ip) :: i
+
+    !$omp parallel do schedule(static) if(nt >= min_pointwise)
     do i = 1, nt
       if (h(i) > 0.0_dp) then
-        dudx(i) = dudx(i) / h(i); dudy(i) = dudy(i) / h(i)
-        dvdx(i) = dvdx(i) / h(i); dvdy(i) = dvdy(i) / h(i)
-      else
-        dudx(i) = 0.0_dp; dudy(i) = 0.0_dp; dvdx(i) = 0.0_dp; dvdy(i) = 0.0_dp
+        ax(i) = ax(i) + nu * lu(i) / h(i)
+        ay(i) = ay(i) + nu * lv(i) / h(i)
       end if
     end do
     !$omp end parallel do
-  end subroutine velocity_gradient_sum
-
-  !> Adds the Newtonian viscous acceleration nu/h_i sum_j V_j (U_j - U_i) lap W_ij (m/s^2).
-  subroutine viscous_sum(nt, nl, n, x, y, u, v, vol, h, nu, kern, nstart, counts, nbr, nstrip, &
-                         strip_first, strip_members, ax, ay)
-    integer(ip), intent(in) :: nt, nl, n, nstart(nl), counts(nl), nbr(*), nstrip
-    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
-    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(nt), nu
-    type(kernel_t), intent(in) :: kern
-    real(dp), intent(inout) :: ax(nt), ay(nt)
-    integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, w, du, dv, su, sv, cb
-
-    do colour = 1, 2
-      !$omp parallel do schedule(dynamic) if(nl >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, w, du, dv, su, sv, cb)
-      do s = colour, nstrip, 2
-        do t = strip_first(s), strip_first(s + 1) - 1
-          a = strip_members(t)
-          su = 0.0_dp
-          sv = 0.0_dp
-          do k = nstart(a), nstart(a) + counts(a) - 1
-            b = nbr(k)
-            if (a > nt .and. b > nt) cycle
-            dx = x(a) - x(b)
-            dy = y(a) - y(b)
-            w = laplacian_weight(kern, sqrt(dx * dx + dy * dy))
-            du = (u(b) - u(a)) * w
-            dv = (v(b) - v(a)) * w
-            su = su + vol(b) * du
-            sv = sv + vol(b) * dv
-            if (b <= nt) then
-              if (h(b) > 0.0_dp) then
-                cb = nu * vol(a) / h(b)
-                ax(b) = ax(b) - cb * du
-                ay(b) = ay(b) - cb * dv
-              end if
-            end if
-          end do
-          if (a <= nt) then
-            if (h(a) > 0.0_dp) then
-              ax(a) = ax(a) + nu * su / h(a)
-              ay(a) = ay(a) + nu * sv / h(a)
-            end if
-          end if
-        end do
-      end do
-      !$omp end parallel do
-    end do
-  end subroutine viscous_sum
+  end subroutine add_viscous_acceleration
 
   !> sw = sum_j W(|p - x_j|) and swa = sum_j a_j W(|p - x_j|) over the particles j <= jmax
   !> within the support of the point (px, py), found through the cells.

@@ -132,3 +132,49 @@ def test_pair_sums_are_the_same_on_one_and_two_threads(rng):
         engine.set_threads(0)
     for a, b in zip(*out):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("rheology", ["voellmy", "viscous"])
+def test_the_steps_one_sweep_feeds_the_terms_their_sums(rng, rheology):
+    """The solver computes every pair sum in one sweep (engine.pair_sums) and the earth
+    pressure and viscous terms finish them: their velocity gradient and viscous
+    acceleration equal brute force on the particles of a real 2-D scene."""
+    from dasph.config import build_scene
+    from dasph.solver import Simulation
+    material = ({"rheology": "voellmy", "phi_bed": [20.0], "earth_pressure": True, "phi_int": 30.0}
+                if rheology == "voellmy" else {"rheology": "viscous", "mu": 5.0, "rho": 1000.0})
+    sc = build_scene({"scene": {"dims": 2, "t_end": 1.0}, "material": material,
+                      "topography": {"seg_length": [100.0], "seg_slope": [5.0], "s_start": -50.0},
+                      "release": {"s_min": -2.0, "s_max": 0.0, "y_min": -1.0, "y_max": 1.0, "depth": 0.5,
+                                  "n_particles": 900},
+                      "numerics": {"B": 4.0}})
+    sim = Simulation(sc)
+    p = sim.p
+    nf = p.n_fluid
+    p.u[:nf] = rng.normal(0, 1, nf)
+    p.v[:nf] = rng.normal(0, 1, nf)
+    sim.neighbours_and_depth()
+    x, y, vol, u, v = p.x[:nf], p.y[:nf], p.vol[:nf], p.u[:nf], p.v[:nf]
+    l = sim.kernel.hs
+    dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+    r = np.hypot(dx, dy)
+    h = (vol * poly6(r, l, 2)).sum(1)
+    np.testing.assert_allclose(p.h[:nf], h, rtol=1e-12)
+    du, dv = u[None, :] - u[:, None], v[None, :] - v[:, None]
+    term = next(t for t in sim.terms if t.name in ("earth_pressure", "viscosity"))
+    if rheology == "voellmy":
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(r > 0, spiky_dwdr(r, l, 2) / r, 0.0)
+        ref = [(vol * du * f * dx).sum(1) / h, (vol * du * f * dy).sum(1) / h,
+               (vol * dv * f * dx).sum(1) / h, (vol * dv * f * dy).sum(1) / h]
+        term.prepare(sim)
+        for got, want in zip(term.grad, ref):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-11 * np.abs(want).max())
+    else:
+        lap = visc_lap(r, l, 2)
+        sim.ax[:] = 0.0
+        sim.ay[:] = 0.0
+        term.drive(sim, 1e-3)
+        nu = 5.0 / 1000.0
+        for got, want in ((sim.ax, nu * (vol * du * lap).sum(1) / h), (sim.ay, nu * (vol * dv * lap).sum(1) / h)):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-11 * np.abs(want).max())

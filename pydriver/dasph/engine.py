@@ -209,35 +209,62 @@ def _cells(nb: Neighbours) -> dict:
             "ncy": nb.ncy, "cell_start": nb.cell_start, "cell_members": nb.cell_members, "n": nb.n}
 
 
+_NONE = np.zeros(1)  # stands for the sums not asked for (never touched)
+
+
+def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, velocity=None, viscous=None) -> None:
+    """Every pair sum of a step in one sweep, each pair once (kernel_sums::pair_sums): h[:nt]
+    and grad h[:nt]; with velocity = (Sxx, Sxy, Syx, Syy) buffers also the raw
+    velocity-gradient sums, with viscous = (Lu, Lv) the raw viscous sums (finished by
+    velocity_gradient_from_sums and add_viscous_acceleration)."""
+    g = [a[:nt] for a in velocity] if velocity is not None else [_NONE] * 4
+    lap = [a[:nt] for a in viscous] if viscous is not None else [_NONE] * 2
+    _core.pair_sums(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
+                    gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0], lv=lap[1],
+                    with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
+                    nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1,
+                    **_lists(nb, nt), **kern.args())
+
+
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
-    """h[:nt] = sum_j V_j W(r_ij) for the first nt particles: the depth of the step's pass
-    (depth_and_gradient_sum), bit for bit, with the gradient discarded."""
+    """h[:nt] = sum_j V_j W(r_ij) for the first nt particles: the depth of the step's sweep,
+    bit for bit, with the gradient discarded."""
     nt = nb.nt if nt is None else nt
     depth_and_gradient_sum(nb, vol, kern, h, np.empty(nt), np.empty(nt), nt)
 
 
 def depth_and_gradient_sum(nb: Neighbours, vol, kern: Kernel, h, dhdx, dhdy, nt) -> None:
-    """h[:nt] and grad h[:nt] in one pass, each pair evaluated once."""
-    _core.depth_and_gradient_sum(x=nb.x, y=nb.y, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
-                                 **_lists(nb, nt), **kern.args())
+    """h[:nt] and grad h[:nt] (pair_sums without the velocity sums)."""
+    pair_sums(nb, vol, vol, vol, kern, h, dhdx, dhdy, nt)  # u, v are not read
 
 
 def depth_gradient_sum(nb: Neighbours, vol, kern: Kernel, dhdx, dhdy, nt) -> None:
-    """grad h[:nt] alone (the depth of that pass is discarded)."""
+    """grad h[:nt] alone (the depth of that sweep is discarded)."""
     depth_and_gradient_sum(nb, vol, kern, np.zeros(nt), dhdx, dhdy, nt)
 
 
 def velocity_gradient_sum(nb: Neighbours, u, v, vol, h, kern: Kernel, grad, nt) -> None:
-    """grad = (dudx, dudy, dvdx, dvdy) buffers for the first nt particles."""
-    dudx, dudy, dvdx, dvdy = grad
-    _core.velocity_gradient_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt],
-                                dudx=dudx[:nt], dudy=dudy[:nt], dvdx=dvdx[:nt], dvdy=dvdy[:nt],
-                                **_lists(nb, nt), **kern.args())
+    """grad = (dudx, dudy, dvdx, dvdy) buffers for the first nt particles, alone (the step
+    gets them from its one sweep, pair_sums)."""
+    pair_sums(nb, u, v, vol, kern, np.zeros(nt), np.zeros(nt), np.zeros(nt), nt, velocity=grad)
+    velocity_gradient_from_sums(h, grad, nt)
+
+
+def velocity_gradient_from_sums(h, grad, nt) -> None:
+    """The raw sums S_ab of pair_sums divided by the depth, in place: dU_a/dx_b (1/s)."""
+    _core.velocity_gradient_from_sums(h[:nt], *(a[:nt] for a in grad), nt=nt)
 
 
 def viscous_sum(nb: Neighbours, u, v, vol, h, nu, kern: Kernel, ax, ay, nt) -> None:
-    _core.viscous_sum(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], nu=nu, ax=ax[:nt], ay=ay[:nt],
-                      **_lists(nb, nt), **kern.args())
+    """Adds nu/h_i sum_j V_j (U_j - U_i) lap W_ij to ax, ay, alone (the step gets the sums
+    from its one sweep, pair_sums)."""
+    lap = (np.zeros(nt), np.zeros(nt))
+    pair_sums(nb, u, v, vol, kern, np.zeros(nt), np.zeros(nt), np.zeros(nt), nt, viscous=lap)
+    add_viscous_acceleration(nu, h, lap, ax, ay, nt)
+
+
+def add_viscous_acceleration(nu, h, lap, ax, ay, nt) -> None:
+    _core.add_viscous_acceleration(nu, h[:nt], lap[0][:nt], lap[1][:nt], ax[:nt], ay[:nt], nt=nt)
 
 
 def fluid_mean_depth(nb: Neighbours, i0: int, i1: int, nfluid: int, h, kern: Kernel, hbar) -> None:

@@ -124,6 +124,9 @@ class Simulation:
                                  "after_move")}
         self._slope_done = False
         self._gradient_term = next((t for t in self.terms if hasattr(t, "gradient_buffers")), None)
+        self._velocity_buffers = next((t.velocity_buffers() for t in self.terms if hasattr(t, "velocity_buffers")),
+                                      None)
+        self._viscous_buffers = next((t.viscous_buffers() for t in self.terms if hasattr(t, "viscous_buffers")), None)
         self._dt_limits = [t for t in self.terms if hasattr(t, "dt_limit")]
 
     def _copy_capacity(self) -> int:
@@ -174,12 +177,13 @@ class Simulation:
         for t in self._hooks["copies"]:
             self.n_all = p.n + t.make_copies(self)
         self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
-        gradient = self._gradient_term
-        if gradient is None:
-            engine.depth_sum(self.nb, self.all_particles("vol"), self.kernel, p.h, nt=p.n_fluid)
-        else:  # the depth gradient comes with the depth, in one pass over the lists
-            engine.depth_and_gradient_sum(self.nb, self.all_particles("vol"), self.kernel, p.h,
-                                          *gradient.gradient_buffers(), nt=p.n_fluid)
+        # every pair sum of the step in one sweep: the depth, its gradient, and the velocity
+        # and viscous sums of the terms that ask for them
+        nf = p.n_fluid
+        grad = self._gradient_term.gradient_buffers() if self._gradient_term else (np.empty(nf), np.empty(nf))
+        engine.pair_sums(self.nb, self.all_particles("u"), self.all_particles("v"), self.all_particles("vol"),
+                         self.kernel, p.h, *grad, nt=nf, velocity=self._velocity_buffers,
+                         viscous=self._viscous_buffers)
         for t in self._hooks["after_depth"]:
             t.after_depth(self)
 

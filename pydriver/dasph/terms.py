@@ -34,8 +34,8 @@ class Term:
 
 class PressureGradient(Term):
     """Fluid pressure gradient, k = 1: a -= (sigma_z / rho h) grad h.  The gradient is
-    summed together with the depth (the solver asks for gradient_buffers), which saves
-    a pass over the neighbour lists."""
+    summed together with the depth in the solver's one sweep (it asks for
+    gradient_buffers)."""
     name = "pressure_gradient"
     hooks = ("drive",)
 
@@ -74,11 +74,14 @@ class EarthPressure(PressureGradient):
 
     hooks = ("prepare", "drive")
 
+    def velocity_buffers(self):
+        """Where the solver's sweep puts the raw velocity-gradient sums (finished in prepare)."""
+        return self.grad
+
     def prepare(self, sim):
         p = sim.p
         nf = p.n_fluid
-        engine.velocity_gradient_sum(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
-                                     sim.all_particles("vol"), p.h, sim.kernel, self.grad, nf)
+        engine.velocity_gradient_from_sums(p.h, self.grad, nf)
         engine._core.motion_direction(p.u[:nf], p.v[:nf], p.ex[:nf], p.ey[:nf], n=nf)
         engine._core.zone_value(p.x[:nf], len(self.tan_b_zone), self.edges, self.tan_b_zone,
                                 self.tan_b, n=nf)
@@ -118,10 +121,16 @@ class Viscosity(Term):
     def __init__(self, sc: Scene):
         self.nu = sc.material.mu / sc.material.rho
 
+    def setup(self, sim):
+        nf = sim.p.n_fluid
+        self.lap = (np.zeros(nf), np.zeros(nf))
+
+    def viscous_buffers(self):
+        """Where the solver's sweep puts the raw viscous sums (finished in drive)."""
+        return self.lap
+
     def drive(self, sim, dt):
-        p = sim.p
-        engine.viscous_sum(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
-                           sim.all_particles("vol"), p.h, self.nu, sim.kernel, sim.ax, sim.ay, p.n_fluid)
+        engine.add_viscous_acceleration(self.nu, sim.p.h, self.lap, sim.ax, sim.ay, sim.p.n_fluid)
 
     def dt_limit(self, sim):
         return 0.125 * sim.kernel.hs ** 2 / self.nu
