@@ -290,6 +290,15 @@ def test_report_prints_an_aligned_table_writes_markdown_and_calls_the_figures(tm
     md = (out / "results.md").read_text()
     assert "| run | release.depth | status | steps |" in md
     assert sum(line.startswith("| 1 |") or line.startswith("| 2 |") for line in md.splitlines()) == 2
+    assert "## Spread over the finished runs" in md
+    columns, rows = sw.results_table(out)
+    spread = {r["column"]: r for r in sw.spread_rows(columns, rows, skip={"run", "hash", "release.depth"})}
+    header, body = read_csv(out / "results.csv")
+    steps = np.array([float(r[header.index("steps")]) for r in body])
+    assert spread["steps"]["runs"] == 2 and spread["steps"]["mean"] == pytest.approx(steps.mean(), rel=1e-12)
+    assert (spread["steps"]["min"], spread["steps"]["max"]) == (steps.min(), steps.max())
+    assert spread["steps"]["spread"] == pytest.approx((steps.max() - steps.min()) / steps.mean(), rel=1e-12)
+    assert "release.depth" not in spread and "run" not in spread  # the varied key and the run number
     assert main(["report", str(out), "--columns", "stepz"]) == 2
     assert "did you mean 'steps'" in capsys.readouterr().err
 

@@ -662,6 +662,26 @@ def markdown_table(columns, rows) -> str:
     return "\n".join(lines)
 
 
+def spread_rows(columns, rows, skip=()) -> list[dict]:
+    """Mean, smallest and largest value over the finished runs of every numeric column
+    with at least two finite values (not the columns in skip), and the spread
+    (max - min) / |mean|: how far one run's value can be from another's."""
+    done = [r for r in rows if r.get("status") == "finished"]
+    out = []
+    for c in columns:
+        if c in skip:
+            continue
+        vals = [r.get(c) for r in done]
+        nums = [float(v) for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)
+                and math.isfinite(v)]
+        if len(nums) < 2:
+            continue
+        mean = sum(nums) / len(nums)
+        out.append({"column": c, "runs": len(nums), "mean": mean, "min": min(nums), "max": max(nums),
+                    "spread": (max(nums) - min(nums)) / abs(mean) if mean else math.nan})
+    return out
+
+
 # Paper figures and other report pages: functions f(out, columns, rows) -> paths
 # written, called by report() after the tables.
 FIGURES: list = []
@@ -686,6 +706,12 @@ def report(out, columns=None, log=print) -> list[Path]:
           f"mode `{manifest.get('mode')}`; {done} of {len(rows)} runs finished. "
           "Run folders are `runs/<hash>/`; every column is in `results.csv`.", "",
           markdown_table(shown, rows), ""]
+    skip = {"run", "hash", *manifest.get("keys", [])}
+    spread = spread_rows(shown, rows, skip)
+    if spread:
+        md += ["## Spread over the finished runs", "",
+               "Mean, smallest and largest value of every numeric column, and (max - min) / |mean|.", "",
+               markdown_table(["column", "runs", "mean", "min", "max", "spread"], spread), ""]
     atomic_write_text(out / "results.md", "\n".join(md))
     written = [out / "results.csv", out / "results.md"]
     for figure in FIGURES:
