@@ -53,15 +53,20 @@ contains
     real(dp) :: dx, dy, r, w, f, va, vb, du, dv
     real(dp) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv
 
-    h = vol(1:nt) * depth_weight(kern, 0.0_dp)
-    dhdx = 0.0_dp
-    dhdy = 0.0_dp
-    if (with_velocity) then
-      gxx(1:nt) = 0.0_dp; gxy(1:nt) = 0.0_dp; gyx(1:nt) = 0.0_dp; gyy(1:nt) = 0.0_dp
-    end if
-    if (with_viscous) then
-      lu(1:nt) = 0.0_dp; lv(1:nt) = 0.0_dp
-    end if
+    w = depth_weight(kern, 0.0_dp)
+    !$omp parallel do schedule(static) if(nt >= min_pointwise)
+    do a = 1, nt
+      h(a) = vol(a) * w
+      dhdx(a) = 0.0_dp
+      dhdy(a) = 0.0_dp
+      if (with_velocity) then
+        gxx(a) = 0.0_dp; gxy(a) = 0.0_dp; gyx(a) = 0.0_dp; gyy(a) = 0.0_dp
+      end if
+      if (with_viscous) then
+        lu(a) = 0.0_dp; lv(a) = 0.0_dp
+      end if
+    end do
+    !$omp end parallel do
     do colour = 1, 2
       !$omp parallel do schedule(dynamic) if(nl >= min_pair_targets) &
       !$omp private(t, a, b, k, dx, dy, r, w, f, va, vb, du, dv, acc, gx, gy, sxx, sxy, syx, syy, su, sv)
