@@ -167,7 +167,7 @@ def main(argv=None):
     c0 = cpu_counters()
     for dims in (1, 2):
         for n in sizes:
-            repeats = 5 if n <= 10_000 else 3
+            repeats = 5  # the minimum over more blocks: the second core of this shared host is often busy
             with LoadMonitor() as load:
                 row = measure(dims, n, n <= args.baseline_max, repeats, budget=75.0 if n > 100_000 else 20.0)
             row["other_cores"] = load.result.get("other_cores")

@@ -47,16 +47,16 @@ subroutine neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_star
                             support, cap, nstart, nbr, counts, needed, ntot)
 end subroutine neighbour_list
 
-subroutine build_strips(nl, cell_of, cs, support, ncx, ncy, nstrip, strip_first, nfirst, strip_members)
+subroutine build_strips(cs, support, ncx, ncy, cell_start, nstrip, strip_first, nfirst)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_strips_impl => build_strips
   implicit none
-  integer(c_int), intent(in) :: nl, ncx, ncy, nfirst
-  integer(c_int), intent(in) :: cell_of(nl)
+  integer(c_int), intent(in) :: ncx, ncy, nfirst
+  integer(c_int), intent(in) :: cell_start(ncx * ncy + 1)
   real(c_double), intent(in) :: cs, support
   integer(c_int), intent(out) :: nstrip
-  integer(c_int), intent(inout) :: strip_first(nfirst), strip_members(nl)
-  call build_strips_impl(nl, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
+  integer(c_int), intent(inout) :: strip_first(nfirst)
+  call build_strips_impl(cs, support, ncx, ncy, cell_start, nstrip, strip_first)
 end subroutine build_strips
 
 ! The pair sums: nt targets, nl listed particles (owned-pair lists and their strips).

@@ -236,49 +236,24 @@ contains
   !> same particle.  H is also large enough for about max_strips strips, so that a strip
   !> is work worth a thread's while (and two threads rarely write to one cache line); it
   !> depends on the grid only, never on the number of threads.
-  !> strip_members(strip_first(s) : strip_first(s+1) - 1) are the targets of strip s, in
-  !> ascending index.
-  subroutine build_strips(nt, cell_of, cs, support, ncx, ncy, nstrip, strip_first, strip_members)
-    integer(ip), intent(in) :: nt, cell_of(nt), ncx, ncy
+  !> A strip is a contiguous range of cells, so its particles are the range
+  !> cell_members(strip_first(s) : strip_first(s+1) - 1) of the cell order: no sorting.
+  subroutine build_strips(cs, support, ncx, ncy, cell_start, nstrip, strip_first)
     real(dp), intent(in) :: cs, support
+    integer(ip), intent(in) :: ncx, ncy, cell_start(ncx * ncy + 1)
     integer(ip), intent(out) :: nstrip
-    integer(ip), intent(out) :: strip_first(*), strip_members(nt)
+    integer(ip), intent(out) :: strip_first(*)
     integer, parameter :: max_strips = 128
-    integer(ip) :: i, s, lines, height
+    integer(ip) :: s, lines, height, cells_per_line
 
     lines = merge(ncy, ncx, ncy > 1)
+    cells_per_line = merge(ncx, 1, ncy > 1)
     height = max(ceiling(support / cs), (lines + max_strips - 1) / max_strips)
     nstrip = (lines + height - 1) / height
-    strip_first(1:nstrip + 1) = 0
-    do i = 1, nt
-      s = strip_of(cell_of(i))
-      strip_first(s + 1) = strip_first(s + 1) + 1
-    end do
-    ! strip_first(s + 1) becomes the end of strip s plus one; filling from the last
-    ! particle down moves it to the start of strip s, with each strip in ascending index
-    strip_first(1) = 1
     do s = 1, nstrip
-      strip_first(s + 1) = strip_first(s + 1) + strip_first(s)
+      strip_first(s) = cell_start((s - 1) * height * cells_per_line + 1)
     end do
-    do i = nt, 1, -1
-      s = strip_of(cell_of(i))
-      strip_first(s + 1) = strip_first(s + 1) - 1
-      strip_members(strip_first(s + 1)) = i
-    end do
-    strip_first(1:nstrip) = strip_first(2:nstrip + 1)
-    strip_first(nstrip + 1) = nt + 1
-
-  contains
-
-    pure integer(ip) function strip_of(c)
-      integer(ip), intent(in) :: c
-      if (ncy > 1) then
-        strip_of = (c - 1) / ncx / height + 1
-      else
-        strip_of = (c - 1) / height + 1
-      end if
-    end function strip_of
-
+    strip_first(nstrip + 1) = cell_start(ncx * ncy + 1)
   end subroutine build_strips
 
 end module binning

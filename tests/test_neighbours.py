@@ -95,14 +95,14 @@ def test_every_pair_is_owned_once_and_reaches_only_the_next_strip(rng, dims):
     y = np.zeros(n) if dims == 1 else rng.uniform(-3, 3, n)
     nb = Neighbours()
     nb.build(x, y, nt, support)
-    members = nb.strip_members[:n]
+    members = nb.cell_members[:n]  # a strip is a range of the cell order
     first = nb.strip_first[: nb.nstrip + 1] - 1
-    assert np.array_equal(np.sort(members), np.arange(1, n + 1))  # every particle in one strip
+    assert first[0] == 0 and first[-1] == n and np.all(np.diff(first) >= 0)  # every particle in one strip
     strip = np.empty(n, int)
     for s in range(nb.nstrip):
         block = members[first[s]: first[s + 1]]
-        assert np.all(np.diff(block) > 0)  # ascending index within a strip
         strip[block - 1] = s
+    assert nb.nstrip >= 2
     a, b = nb.owned_pairs()
     assert np.all(np.isin(strip[b] - strip[a], (0, 1)))
     owned = set(zip(np.minimum(a, b).tolist(), np.maximum(a, b).tolist()))

@@ -84,7 +84,6 @@ class Neighbours:
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
         self.strip_first = np.zeros(2, np.int32)   # strips for the pair sums
-        self.strip_members = np.zeros(1, np.int32)
         self.nstrip = 0
         self.nbr = np.zeros(1024, np.int32)
         self.n = 0
@@ -145,18 +144,12 @@ class Neighbours:
         self._strips(support)
 
     def _strips(self, support: float) -> None:
-        """Listed particles grouped by strips of cell rows (binning::build_strips)."""
-        n = self.n
+        """Strips of cell rows (binning::build_strips): ranges of the cell order."""
         nfirst = max(self.ncx, self.ncy) + 2
         if len(self.strip_first) < nfirst:
             self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
-        if len(self.strip_members) < n:
-            self.strip_members = np.zeros(n, np.int32)
-        self.nstrip = 0
-        if n > 0:
-            self.nstrip = int(_core.build_strips(self.cell_of[:n], self.cs, support, self.ncx, self.ncy,
-                                                 self.strip_first, self.strip_members[:n], nl=n,
-                                                 nfirst=len(self.strip_first)))
+        self.nstrip = int(_core.build_strips(self.cs, support, self.ncx, self.ncy, self.cell_start,
+                                             self.strip_first, nfirst=len(self.strip_first)))
 
     def forget(self) -> None:
         """Drop last build's counts (the particles were permuted or replaced)."""
@@ -200,7 +193,7 @@ def _lists(nb: Neighbours, nt: int) -> dict:
         raise ValueError(f"neighbour lists were built for {nb.nt} targets, {nt} requested")
     return {"nstart": nb.nstart[: nb.n], "counts": nb.counts[: nb.n], "nbr": nb.nbr, "nt": nt, "nl": nb.n,
             "ncap": len(nb.nbr), "nstrip": nb.nstrip, "strip_first": nb.strip_first[: nb.nstrip + 1],
-            "strip_members": nb.strip_members[: nb.n], "n": nb.n}
+            "strip_members": nb.cell_members, "n": nb.n}
 
 
 def _cells(nb: Neighbours) -> dict:
