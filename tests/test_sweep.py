@@ -322,6 +322,12 @@ def test_the_demo_sweep_file_is_valid():
     assert len(s.runs) == len({r.hash for r in s.runs}) == 6
 
 
+@pytest.mark.parametrize("name, runs", [("sweep_paper", 40), ("sweep_quick", 2), ("sweep_usgs_ensemble", 11)])
+def test_every_shipped_sweep_file_expands_into_distinct_valid_scenes(name, runs):
+    s = sw.load_sweep(ROOT / "inputs" / f"{name}.nml")  # builds and validates every run's scene
+    assert len(s.runs) == len({r.hash for r in s.runs}) == runs
+
+
 # ---------------------------------------------------------------------------
 # bad sweep files
 
