@@ -241,3 +241,28 @@ def test_friction_zones_decelerate_at_their_own_rates():
     sim.run_until(0.2)
     assert sim.p.u[up] == pytest.approx(5.0 - 9.81 * math.tan(math.radians(10)) * 0.2, rel=1e-9)
     assert sim.p.u[dn] == pytest.approx(5.0 - 9.81 * math.tan(math.radians(30)) * 0.2, rel=1e-9)
+
+
+def test_a_2d_file_release_gets_its_ghost_walls_at_the_release_ends(tmp_path):
+    """The walls of a 2-D file release (columns s,y,h) sit half a spacing beyond its first
+    and last rows; the file is read with its own dimension (it used to be read as s,h)."""
+    spacing = 0.05
+    S, Y = np.meshgrid(np.arange(-1.0, 0.0, spacing) + spacing / 2, np.arange(-0.5, 0.5, spacing) + spacing / 2,
+                       indexing="ij")
+    rows = "\n".join(f"{a:.6f},{b:.6f},0.2" for a, b in zip(S.ravel(), Y.ravel()))
+    (tmp_path / "box.csv").write_text("s,y,h\n" + rows + "\n")
+    sc = build_scene({
+        "scene": {"dims": 2, "t_end": 0.1},
+        "material": {"rheology": "frictionless"},
+        "topography": {"seg_length": [20.0], "seg_slope": [5.0], "s_start": -10.0},
+        "release": {"kind": "file", "file": "box.csv", "spacing": spacing},
+        "boundaries": {"back_wall": True, "gate": True, "settle_time": 0.2},
+        "numerics": {"B": 4.0},
+    }, tmp_path / "scene.nml")
+    sim = Simulation(sc)
+    p = sim.p
+    walls = next(t for t in sim.terms if t.name == "walls")
+    faces = sorted(s for s, _ in walls.present)
+    assert faces == pytest.approx([-1.0, 0.0], abs=1e-9)
+    ghosts = p.x[p.n_fluid:]
+    assert ghosts.min() < -1.0 and ghosts.max() > 0.0 and not np.any((ghosts > -1.0) & (ghosts < 0.0))

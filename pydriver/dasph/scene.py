@@ -162,7 +162,7 @@ def _release_extent(sc: Scene):
     r = sc.release
     if r.kind == "box":
         return r.s_min, r.s_max
-    x, _, _, ds, _ = _file_lattice(sc, 1)
+    x, _, _, ds, _ = _file_lattice(sc, start_dims(sc))  # the file holds s,h (1-D) or s,y,h (2-D)
     return float(x.min()) - 0.5 * ds, float(x.max()) + 0.5 * ds
 
 
