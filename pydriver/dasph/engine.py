@@ -76,6 +76,7 @@ class Neighbours:
     max_cells_per_particle = 16  # beyond this the cells are enlarged (sparse, far-flung sets)
 
     def __init__(self):
+        self._buffers = {}
         self.cell_of = np.zeros(0, np.int32)
         self.cell_members = np.zeros(0, np.int32)
         self.place = np.zeros(0, np.int32)
@@ -106,11 +107,10 @@ class Neighbours:
     def bin(self, x: np.ndarray, y: np.ndarray, support: float) -> None:
         """Sort all particles into cells of side >= support / CELLS_PER_SUPPORT."""
         n = len(x)
-        if len(self.cell_of) != n:
-            self.cell_of = np.zeros(n, np.int32)
-            self.cell_members = np.zeros(n, np.int32)
-            self.place = np.zeros(n, np.int32)
-            self.xs, self.ys = np.zeros(n), np.zeros(n)
+        if len(self.cell_of) != n:  # views of exactly n entries onto buffers that only grow
+            self.cell_of, self.cell_members, self.place = (self._buffer(k, n, np.int32)
+                                                            for k in ("cell_of", "cell_members", "place"))
+            self.xs, self.ys = self._buffer("xs", n, np.float64), self._buffer("ys", n, np.float64)
         self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support)
         ncell = self.ncx * self.ncy
         if len(self.cell_start_buf) < ncell + 1:
@@ -128,8 +128,17 @@ class Neighbours:
         self.bin(x, y, support)
         n = self.n
         if len(self.nstart) != n + 1:
-            self.nstart = np.zeros(n + 1, np.int32)
-            self.counts = np.full(max(n, 1), -1, np.int32)
+            # The particle count changes with the number of periodic copies, which sit last;
+            # the lists of the particles before them keep last step's counts as size hints,
+            # and new entries get the mean (a slot that turns out too small is relocated).
+            old = self.counts[: min(len(self.counts), n)].copy()
+            self.nstart = self._buffer("nstart", n + 1, np.int32)
+            self.counts = self._buffer("counts", max(n, 1), np.int32)
+            self.counts[: len(old)] = old
+            known = old[old >= 0]
+            self.counts[len(old):] = int(known.mean()) if len(known) == len(old) and len(old) else -1
+            if len(known) < len(old):
+                self.counts[:] = -1
         while True:
             needed, ntot = _core.neighbour_list(self.xs, self.ys, self.place, self.cell_of, self.cs, self.ncx,
                                                 self.ncy, self.cell_start, self.cell_members, support,
@@ -142,6 +151,14 @@ class Neighbours:
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
         self._strips(support)
+
+    def _buffer(self, name: str, n: int, dtype) -> np.ndarray:
+        """A view of n entries of the named buffer, grown by half when too small."""
+        buf = self._buffers.get(name)
+        if buf is None or len(buf) < n:
+            buf = np.zeros(int(1.5 * n) + 16, dtype)
+            self._buffers[name] = buf
+        return buf[:n]
 
     def _strips(self, support: float) -> None:
         """Strips of cell rows (binning::build_strips): ranges of the cell order."""
