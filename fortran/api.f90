@@ -22,6 +22,15 @@ subroutine max_threads(nthreads)
   !$ nthreads = omp_get_max_threads()
 end subroutine max_threads
 
+subroutine cells_per_support_value(c)
+  ! The number of cells per support radius the neighbour search is built for.
+  use, intrinsic :: iso_c_binding, only: c_int
+  use binning, only: cells_per_support
+  implicit none
+  integer(c_int), intent(out) :: c
+  c = cells_per_support
+end subroutine cells_per_support_value
+
 subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use binning, only: build_cells_impl => build_cells

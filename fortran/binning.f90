@@ -23,20 +23,15 @@ module binning
   use parallel_thresholds, only: min_pair_targets
   implicit none
   private
-  public :: cell_side, build_cells, stencil_ranges, build_neighbour_list, build_strips
+  public :: build_cells, stencil_ranges, build_neighbour_list, build_strips
 
+  !> Cells per support radius; the driver sizes the cells from it (dasph.engine.cell_side,
+  !> side = support / cells_per_support enlarged by a relative 1e-12).
   integer, parameter, public :: cells_per_support = 3
   !> most contiguous ranges of cell order a search visits (one per row of the block)
   integer, parameter, public :: max_ranges = 2 * cells_per_support + 1
 
 contains
-
-  !> Cell side used for a kernel support radius (m).
-  pure function cell_side(support) result(cs)
-    real(dp), intent(in) :: support
-    real(dp) :: cs
-    cs = support / cells_per_support * (1.0_dp + 1.0e-12_dp)
-  end function cell_side
 
   !> Cell of each particle, the cell-ordered particle list (counting sort, O(N)), the
   !> coordinates in that order and each particle's place in it.
@@ -148,7 +143,8 @@ contains
   !> gathered again into a new slot after the others.
   !> On return, needed > cap means nbr is too small (the lists are unusable; the caller
   !> grows nbr and calls again, with the counts now known), ntot is the number of pairs,
-  !> or -1 when the slots would overflow 32-bit indices.
+  !> -1 when the slots would overflow 32-bit indices, or -2 when the cells are smaller
+  !> than support / cells_per_support (the search block would not fit its arrays).
   subroutine build_neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, &
                                   cell_members, support, cap, nstart, nbr, counts, needed, ntot)
     integer(ip), intent(in) :: nl, n, ncx, ncy, cap
@@ -165,6 +161,10 @@ contains
     nstart(1) = 1
     if (nl == 0) return
     reach = ceiling(support / cs)
+    if (reach > cells_per_support) then
+      ntot = -2
+      return
+    end if
     if (counts(1) < 0) then
       !$omp parallel do schedule(static) if(nl >= min_pair_targets) private(m, nothing)
       do i = 1, nl

@@ -55,11 +55,12 @@ class Kernel:
         return {"family": self.family, "dims": self.dims, "hs": self.hs}
 
 
-CELLS_PER_SUPPORT = 3  # must match binning::cells_per_support
+CELLS_PER_SUPPORT = int(_core.cells_per_support_value())  # binning::cells_per_support
 
 
 def cell_side(support: float) -> float:
-    # Must match binning::cell_side.
+    """Cell side for a support radius: support / CELLS_PER_SUPPORT, enlarged by a relative
+    1e-12 so that rounding in the cell index can never put a pair one cell further apart."""
     return support / CELLS_PER_SUPPORT * (1.0 + 1.0e-12)
 
 
@@ -144,6 +145,8 @@ class Neighbours:
                                                 self.ncy, self.cell_start, self.cell_members, support,
                                                 self.nstart, self.nbr, self.counts[:n],
                                                 nl=n, n=n, cap=len(self.nbr))
+            if ntot == -2:
+                raise RuntimeError(f"cells of {self.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
             if needed <= len(self.nbr):
