@@ -266,3 +266,33 @@ def test_a_2d_file_release_gets_its_ghost_walls_at_the_release_ends(tmp_path):
     assert faces == pytest.approx([-1.0, 0.0], abs=1e-9)
     ghosts = p.x[p.n_fluid:]
     assert ghosts.min() < -1.0 and ghosts.max() > 0.0 and not np.any((ghosts > -1.0) & (ghosts < 0.0))
+
+
+def test_the_steps_per_particle_results_follow_the_particles_through_a_re_sort():
+    """The particles are re-sorted by cell every 25 steps, after the step; the monitor reads
+    the step's per-particle results (cos theta, pressure gradient) before the next step, so
+    they must be re-ordered with the particles: cos theta stays the bed's at each particle's
+    position at the start of its step."""
+    sc = build_scene({
+        "scene": {"dims": 2, "t_end": 1.0},
+        "material": {"rheology": "voellmy", "phi_bed": [10.0], "earth_pressure": True, "phi_int": 30.0},
+        "topography": {"seg_length": [10.0, 10.0], "seg_slope": [30.0, 5.0], "s_start": -6.0,
+                       "transition": "arc", "radius": 5.0},
+        "release": {"s_min": 3.0, "s_max": 5.0, "y_min": -0.5, "y_max": 0.5, "depth": 0.3, "n_particles": 1600},
+        "numerics": {"B": 4.0},
+    })
+    sim = Simulation(sc)
+    sorted_once = False
+    nf = sim.p.n_fluid
+    b = sim.bed
+    for _ in range(30):
+        ident0, x0 = sim.p.ident[:nf].copy(), sim.p.x[:nf].copy()  # positions at the step's start
+        sim.step()
+        sorted_once |= not np.array_equal(ident0, sim.p.ident[:nf])
+        by_ident = np.empty(int(ident0.max()) + 1)
+        by_ident[ident0] = x0
+        x_start = by_ident[sim.p.ident[:nf]]  # each particle's own position at the step's start
+        sin_t, cos_t = np.zeros(nf), np.zeros(nf)
+        engine._core.bed_slope(x_start, b.tab_s0, b.tab_ds, b.theta_tab, sin_t, cos_t, n=nf)
+        assert np.array_equal(cos_t, sim.cos_t)
+    assert sorted_once and np.ptp(sim.cos_t) > 0.05  # re-sorted on a curved bed

@@ -127,6 +127,7 @@ class Simulation:
         self._velocity_buffers = next((t.velocity_buffers() for t in self.terms if hasattr(t, "velocity_buffers")),
                                       None)
         self._viscous_buffers = next((t.viscous_buffers() for t in self.terms if hasattr(t, "viscous_buffers")), None)
+        self.bed_state()  # so that diagnostics read before the next step see this particle set's bed
         self._dt_limits = [t for t in self.terms if hasattr(t, "dt_limit")]
 
     def _copy_capacity(self) -> int:
@@ -298,6 +299,12 @@ class Simulation:
         order = np.argsort(cells, kind="stable")
         self.p.reorder_fluid(order)
         self.nb.permute_targets(order)
+        # the step's per-particle results go with their particles: the monitor reads them
+        # before the next step recomputes them
+        for a in (self.sin_t, self.cos_t, self.gn, self.ax, self.ay, self.u_old, self.v_old, *self.backup.values()):
+            a[:] = a[order]
+        for t in self.terms:
+            t.permute(order)
 
     def _nonfinite_particles(self, dt):
         """State (before the step) of the particles a failed step made non-finite."""

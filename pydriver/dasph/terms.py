@@ -27,9 +27,18 @@ from .config import Scene, phi_eff
 class Term:
     name = "term"
     hooks = ()
+    per_particle = ()  # attributes holding arrays (or tuples of arrays) over the fluid particles
 
     def setup(self, sim):
         """Allocate what the term needs (called again when the particle set changes)."""
+
+    def permute(self, order):
+        """Keep the per-particle arrays with their particles when these are re-ordered
+        (the monitor reads them between steps)."""
+        for name in self.per_particle:
+            value = getattr(self, name)
+            for a in (value if isinstance(value, tuple) else (value,)):
+                a[:] = a[order]
 
 
 class PressureGradient(Term):
@@ -38,6 +47,7 @@ class PressureGradient(Term):
     gradient_buffers)."""
     name = "pressure_gradient"
     hooks = ("drive",)
+    per_particle = ("dhdx", "dhdy")
 
     def setup(self, sim):
         nf = sim.p.n_fluid
@@ -73,6 +83,7 @@ class EarthPressure(PressureGradient):
         self.tan_b = np.zeros(nf)
 
     hooks = ("prepare", "drive")
+    per_particle = ("dhdx", "dhdy", "grad", "tan_b")
 
     def velocity_buffers(self):
         """Where the solver's sweep puts the raw velocity-gradient sums (finished in prepare)."""
@@ -117,6 +128,7 @@ class Viscosity(Term):
     """Newtonian viscous term (mu/rho) sum_j V_j (U_j - U_i) lap W / h_i."""
     name = "viscosity"
     hooks = ("drive",)
+    per_particle = ("lap",)
 
     def __init__(self, sc: Scene):
         self.nu = sc.material.mu / sc.material.rho
@@ -140,6 +152,7 @@ class Curvature(Term):
     """Centripetal part U_s^2 kappa of sigma_z on curved beds."""
     name = "curvature"
     hooks = ("normal_stress",)
+    per_particle = ("kappa",)
 
     def __init__(self, bed):
         self.bed = bed
@@ -160,6 +173,7 @@ class BasalFriction(Term):
     included when xi > 0 (listed then as the extra term 'turbulence')."""
     name = "basal_friction"
     hooks = ("resist",)
+    per_particle = ("tan_phi",)
 
     def __init__(self, sc: Scene, bed):
         m = sc.material
