@@ -139,15 +139,15 @@ subroutine depth_at_points(np, px, py, n, vol, xs, ys, xmin, ymin, cs, ncx, ncy,
                             make_kernel(family, dims, hs), hp)
 end subroutine depth_at_points
 
-subroutine hold_at_basin_edge(n, x, y, u, s_end, half_width, held)
+subroutine hold_at_basin_edge(n, x, x_start, y, u, s_end, half_width, held)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use basin_edge, only: hold_impl => hold_at_basin_edge
   implicit none
   integer(c_int), intent(in) :: n
   real(c_double), intent(inout) :: x(n), u(n)
-  real(c_double), intent(in) :: y(n), s_end, half_width
+  real(c_double), intent(in) :: x_start(n), y(n), s_end, half_width
   integer(c_int), intent(out) :: held
-  call hold_impl(n, x, y, u, s_end, half_width, held)
+  call hold_impl(n, x, x_start, y, u, s_end, half_width, held)
 end subroutine hold_at_basin_edge
 
 subroutine bed_slope(n, s, m, s0, ds, theta_tab, sin_t, cos_t)
@@ -390,13 +390,13 @@ subroutine fill_periodic_copies(n, ncopy, src, width, x, y, vol, u, v)
   call fill_periodic_copies_impl(n, ncopy, src, width, x, y, vol, u, v)
 end subroutine fill_periodic_copies
 
-subroutine periodic_wrap(n, x, y, s_end, y_lo, y_hi, nwrapped)
+subroutine periodic_wrap(n, x, x_start, y, s_end, y_lo, y_hi, nwrapped)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use periodic, only: periodic_wrap_impl => periodic_wrap
   implicit none
   integer(c_int), intent(in) :: n
-  real(c_double), intent(in) :: x(n), s_end, y_lo, y_hi
+  real(c_double), intent(in) :: x(n), x_start(n), s_end, y_lo, y_hi
   real(c_double), intent(inout) :: y(n)
   integer(c_int), intent(out) :: nwrapped
-  call periodic_wrap_impl(n, x, y, s_end, y_lo, y_hi, nwrapped)
+  call periodic_wrap_impl(n, x, x_start, y, s_end, y_lo, y_hi, nwrapped)
 end subroutine periodic_wrap

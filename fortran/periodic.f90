@@ -56,9 +56,9 @@ contains
   end subroutine fill_periodic_copies
 
   !> Moves particles that left the channel through a side to the other side.
-  subroutine periodic_wrap(n, x, y, s_end, y_lo, y_hi, nwrapped)
+  subroutine periodic_wrap(n, x, x_start, y, s_end, y_lo, y_hi, nwrapped)
     integer(ip), intent(in) :: n
-    real(dp), intent(in) :: x(n), s_end, y_lo, y_hi
+    real(dp), intent(in) :: x(n), x_start(n), s_end, y_lo, y_hi
     real(dp), intent(inout) :: y(n)
     integer(ip), intent(out) :: nwrapped
     integer(ip) :: i
@@ -67,7 +67,9 @@ contains
     width = y_hi - y_lo
     nwrapped = 0
     do i = 1, n
-      if (x(i) >= s_end) cycle
+      ! only particles that are in the channel and were in it at the step's start: one
+      ! that came back from the basin beside the mouth is the basin edge's (basin_edge)
+      if (x(i) >= s_end .or. x_start(i) >= s_end) cycle
       if (y(i) >= y_hi) then
         y(i) = y(i) - width
         nwrapped = nwrapped + 1

@@ -296,3 +296,22 @@ def test_the_steps_per_particle_results_follow_the_particles_through_a_re_sort()
         engine._core.bed_slope(x_start, b.tab_s0, b.tab_ds, b.theta_tab, sin_t, cos_t, n=nf)
         assert np.array_equal(cos_t, sim.cos_t)
     assert sorted_once and np.ptp(sim.cos_t) > 0.05  # re-sorted on a curved bed
+
+
+def test_basin_material_beside_the_mouth_is_held_and_channel_material_is_wrapped():
+    """Upstream of the mouth and outside the channel walls: a particle that came from the
+    basin (past the mouth at the step's start) is held on the mouth line and keeps its y;
+    one that was in the channel and crossed a side wall is moved across the channel.  The
+    periodic wrap runs first, as in the solver, and must not move the basin particle
+    into the channel."""
+    s_end, half = 10.0, 1.0
+    x_start = np.array([10.2, 9.5, 10.0, 9.0])   # basin, channel, on the mouth line (held before), channel
+    x = np.array([9.9, 9.6, 9.95, 9.1])
+    y = np.array([1.6, 1.05, -2.5, 0.3])
+    u = np.array([-1.0, 0.5, -0.2, 1.0])
+    nw = engine._core.periodic_wrap(x, x_start, y, s_end, -half, half, n=4)
+    nh = engine._core.hold_at_basin_edge(x, x_start, y, u, s_end, half, n=4)
+    assert (nw, nh) == (1, 2)
+    np.testing.assert_allclose(y, [1.6, 1.05 - 2.0, -2.5, 0.3])
+    np.testing.assert_allclose(x, [10.0, 9.6, 10.0, 9.1])
+    np.testing.assert_allclose(u, [0.0, 0.5, 0.0, 1.0])

@@ -291,7 +291,8 @@ class PeriodicSides(Term):
     def after_move(self, sim):
         p = sim.p
         nf = p.n_fluid
-        self.wrapped += engine._core.periodic_wrap(p.x[:nf], p.y[:nf], self.s_end, self.y_lo, self.y_hi, n=nf)
+        self.wrapped += engine._core.periodic_wrap(p.x[:nf], sim.backup["x"], p.y[:nf], self.s_end, self.y_lo,
+                                                   self.y_hi, n=nf)
 
 
 class BasinEdge(Term):
@@ -301,7 +302,9 @@ class BasinEdge(Term):
     runout pad starts at the mouth).  Material that spreads back there is held on
     the mouth line s = channel_end: its position is clamped to the line and an
     upstream velocity component is removed (an inelastic edge).  The number of
-    hold events (a particle caught on one step) over the run is reported.
+    hold events (a particle caught on one step) over the run is reported.  Material
+    "spreads back there" when it was past the mouth at the step's start; channel
+    material that crosses a side wall is wrapped by the periodic sides instead.
     """
     name = "basin_edge"
     hooks = ("after_move",)
@@ -315,7 +318,10 @@ class BasinEdge(Term):
     def after_move(self, sim):
         p = sim.p
         nf = p.n_fluid
-        self.held += engine._core.hold_at_basin_edge(p.x[:nf], p.y[:nf], p.u[:nf], self.s_end, self.half, n=nf)
+        # the positions at the step's start tell material coming back from the basin (held
+        # here) from channel material crossing a side wall (wrapped by the periodic sides)
+        self.held += engine._core.hold_at_basin_edge(p.x[:nf], sim.backup["x"], p.y[:nf], p.u[:nf], self.s_end,
+                                                     self.half, n=nf)
 
 
 def assemble_terms(sc: Scene, bed, dims: int) -> list[Term]:
