@@ -65,3 +65,15 @@ def test_deposit_is_laterally_symmetric(coarse_run):
         V, y = z["V"][fluid], z["y"][fluid]
     left, right = V[y > 0].sum(), V[y < 0].sum()
     assert abs(left - right) <= 0.05 * 0.5 * (left + right)
+
+
+def test_a_hand_over_run_that_ends_in_its_channel_phase_reports_its_volume_per_release(tmp_path):
+    """Before the hand-over the particles carry volume per width; the summary compares the
+    volumes in the same units either way (it reported 1/w - 1 for such a run)."""
+    sets = ["release.spacing=0.02", "release.spacing_y=0.5", "scene.t_end=2.0", "output.times=1.0",
+            "monitor.free_field=.false.", "monitor.animation=.false.", "numerics.threads=1"]
+    sc = load_scene(INPUTS / "usgs_flume.nml", sets)
+    s = run_scene(sc, tmp_path, progress=False, plots=False, log=lambda *a: None).summary
+    assert s.get("handover_time_s") is None
+    assert s["dims"] == 2 and abs(s["volume_relative_change"]) < 1e-12
+    assert s["initial_volume"] == pytest.approx(10.53, rel=0.01)

@@ -128,6 +128,16 @@ CHECKPOINT = "checkpoint.npz"
 CHECKPOINT_FORMAT = 1
 
 
+def released_volume(sc, sim) -> float:
+    """Fluid volume (m^3; m^2 for a quasi-2-D scene): the channel phase of a hand-over run
+    holds volume per width, scaled here by the release width so that it compares with the
+    quasi-3-D phase's."""
+    v = sim.p.fluid_volume()
+    if sim.dims == 1 and sc.scene.dims == 2:
+        v *= sc.release.y_max - sc.release.y_min
+    return v
+
+
 class _Run:
     """The time loop of one scene as a sequence of actions between which the whole state
     is known (so a checkpoint taken there continues bit for bit): settle behind the gate,
@@ -145,9 +155,7 @@ class _Run:
         self.came_to_rest = False
         self.settle_duration = None
         self.errors, self.extents = [], []
-        self.v0 = sim.p.fluid_volume()
-        if sim.dims == 1 and sc.scene.dims == 2:  # a hand-over run: volume per width until then
-            self.v0 *= sc.release.y_max - sc.release.y_min
+        self.v0 = released_volume(sc, sim)
         self.since_checkpoint = 0.0
         self.wall_before = 0.0           # wall time of the sessions before a resume
         self.resolved = resolved_text(sc)  # what a checkpoint belongs to
@@ -416,8 +424,7 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
         sensors.write(out / "sensors.csv")
     if monitor.rows:
         atomic_write_text(out / "monitor.csv", monitor.csv_text())
-    v0, v1 = run.v0, sim.p.fluid_volume()
-    rest = sc.scene.rest_speed
+    v0, v1 = run.v0, released_volume(sc, sim)
     summary = {
         "title": sc.scene.title, "status": status, "failure": failure,
         "dims": sc.scene.dims, "active_terms": sim.active,
