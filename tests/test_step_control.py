@@ -80,3 +80,16 @@ def test_a_stable_step_below_dt_min_stops_the_run_and_names_the_fast_particles(t
     assert "the stable time step" in log and "fell below dt_min" in log and "failure.npz" in log
     with np.load(out / "failure.npz") as z:
         assert len(z["index"]) == 200 and np.all(z["u"] == 1e12)
+
+
+def test_a_2d_run_that_fails_in_its_first_step_stops_with_its_diagnostic_and_draws_what_it_can(tmp_path):
+    """The plan views need a snapshot after t = 0; without one the run still ends with
+    status 'failed', failure.npz and exit status 1 (the plots used to raise)."""
+    scene = Path(__file__).resolve().parents[1] / "inputs" / "lab_water.nml"
+    out = tmp_path / "run"
+    code = main(["run", str(scene), "--out", str(out), "--set", "release.spacing=0.02",
+                 "--set", "numerics.dt_min=1.0", "--set", "numerics.dt_max=2.0"])
+    assert code == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and "dt_min" in s["failure"]
+    assert (out / "failure.npz").is_file()

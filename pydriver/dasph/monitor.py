@@ -39,6 +39,7 @@ class Monitor:
         self.next_t = 0.0
         self.next_frame = 0.0
         self.peak_speed = 0.0
+        self.speed = 0.0
 
     # every step: cheap things whose maximum or first time matters
     def step(self, sim):
@@ -53,7 +54,8 @@ class Monitor:
             if higher.any():
                 self.impact_max[higher] = f[higher]
                 self.impact_time[higher] = sim.t
-        self.peak_speed = max(self.peak_speed, sim.max_speed())
+        self.speed = sim.max_speed()  # the largest speed after this step (at_rest reads it too)
+        self.peak_speed = max(self.peak_speed, self.speed)
         if sim.t >= self.next_t - 1e-12:
             self.record(sim)
             self.next_t += self.every * max(1, int((sim.t - self.next_t) / self.every) + 1)
@@ -84,10 +86,11 @@ class Monitor:
         self.rows.append(row)
 
     def at_rest(self, sim, rest_speed) -> bool:
-        """Every particle slower than rest_speed, after the flow has been moving."""
+        """Every particle slower than rest_speed after the last step (step() must have seen
+        it), once the flow has been moving (its peak speed reached 10 rest_speed)."""
         if rest_speed <= 0 or self.peak_speed < 10 * rest_speed:
             return False
-        return sim.max_speed() < rest_speed
+        return self.speed < rest_speed
 
     # -- results ---------------------------------------------------------------------------------
     def froude_summary(self) -> dict:

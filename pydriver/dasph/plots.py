@@ -32,9 +32,11 @@ def load_snapshots(out: Path) -> list[dict]:
     return snaps
 
 
-def depth_profiles(sc, out: Path, ref=None) -> Path:
+def depth_profiles(sc, out: Path, ref=None) -> Path | None:
     """Depth along s at every snapshot time; with the analytic solution where the scene has one."""
     snaps = load_snapshots(out)
+    if not snaps:  # a run that failed before its first snapshot
+        return None
     summary = json.loads((Path(out) / "summary.json").read_text())
     errors = {round(e["t"], 9): e["E"] for e in summary.get("error_E", [])}
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -101,7 +103,9 @@ def plan_views(sc, out: Path, times=None) -> Path:
     snaps = [s for s in load_snapshots(out) if float(s["t"]) > 0]
     if times is not None:
         snaps = [s for s in snaps if any(abs(float(s["t"]) - t) < 1e-9 for t in times)]
-    snaps = snaps[:4] if len(snaps) > 4 else snaps
+    snaps = snaps[:4]
+    if not snaps:  # a run that failed (or stopped) before its first snapshot after t = 0
+        return None
     (xlim, ylim) = _plan_limits(sc)
     ncol = 2 if len(snaps) > 1 else 1
     nrow = (len(snaps) + ncol - 1) // ncol
@@ -368,10 +372,9 @@ def scene_plots(sc, out: Path, sim=None) -> list[Path]:
     """The plots a scene calls for."""
     from .runner import analytic_reference
     paths = []
-    if sc.scene.dims == 1:
-        paths.append(depth_profiles(sc, out, analytic_reference(sc)))
-    else:
-        paths.append(plan_views(sc, out))
+    first = depth_profiles(sc, out, analytic_reference(sc)) if sc.scene.dims == 1 else plan_views(sc, out)
+    if first:
+        paths.append(first)
     for fn in (sensor_depths, front_history, gauge_depths, flow_diagnostics, impact_force_ratio):
         p = fn(sc, out)
         if p:
