@@ -37,7 +37,7 @@ from bench_common import (QUIET, ROOT, LoadMonitor, best_of, markdown_table, pla
 # Floating-point operations per owned pair (each pair once, added to both ends), counted
 # from fortran/kernel_sums.f90 and kernel_eval.inc (sub, mul, add, fma, min, max as 1 each;
 # sqrt and division listed apart).
-FLOPS = {"depth_and_gradient_sum": {"flops": 31, "sqrt": 1, "div": 1}}
+FLOPS = {"pair_sums (depth and gradient)": {"flops": 31, "sqrt": 1, "div": 1}}
 
 
 def machine_limits() -> dict:
@@ -235,11 +235,13 @@ def loop_inspection() -> dict:
     except (OSError, subprocess.CalledProcessError):
         return {"available": False}
     out = {"available": True, "object": str(objs[0].relative_to(ROOT))}
-    m = re.search(r"<__kernel_sums_MOD_depth_and_gradient_sum\._omp_fn\.0>:(.*?)(\n\n|\Z)", asm, re.S)
-    body = m.group(1) if m else ""
-    out["depth_gradient_loop_calls"] = len(re.findall(r"R_X86_64_PLT32", body))
-    out["depth_gradient_loop_scalar_sqrt"] = len(re.findall(r"\bv?sqrtsd\b", body))
-    out["depth_gradient_loop_packed_sqrt"] = len(re.findall(r"\bvsqrtpd\b|\bsqrtpd\b", body))
+    # the pair loop of kernel_sums::pair_sums (its other outlined region sets the initial values)
+    bodies = re.findall(r"<__kernel_sums_MOD_pair_sums\._omp_fn\.\d+>:(.*?)(?:\n\n|\Z)", asm, re.S)
+    body = max(bodies, key=lambda b: len(re.findall(r"sqrt", b)), default="")
+    out["pair_loop_found"] = bool(body)
+    out["pair_loop_calls"] = len(re.findall(r"R_X86_64_PLT32", body))
+    out["pair_loop_scalar_sqrt"] = len(re.findall(r"\bv?sqrtsd\b", body))
+    out["pair_loop_packed_sqrt"] = len(re.findall(r"\bvsqrtpd\b|\bsqrtpd\b", body))
     out["kernel_sums_ymm_zmm_instructions"] = len(re.findall(r"%[yz]mm\d", asm))
     cc = ROOT / "build"
     for f in cc.glob("*/compile_commands.json"):
@@ -314,7 +316,7 @@ def main(argv=None):
 
     # pair-loop efficiency against the measured machine limits (one thread)
     loops = {}
-    for key, phase in (("depth_and_gradient_sum", "depth and gradient sum (one pass)"),):
+    for key, phase in (("pair_sums (depth and gradient)", "depth and gradient sum (one pass)"),):
         t = ph[1][phase]
         f = FLOPS[key]
         ns = 1e9 * t / owned

@@ -1,5 +1,6 @@
-"""Pairs evaluated once (scattered to both ends) against the engine's evaluation from
-both sides, for the depth and depth-gradient sum at N = 1e5 in 2-D (B = 4): compiles
+"""Pairs evaluated once (scattered to both ends, the engine's scheme) against evaluation
+from both sides (its loop before), for the depth and depth-gradient sum at N = 1e5 in
+2-D (B = 4), one thread: compiles
 benchmarks/pair_symmetry.f90 with the engine's flags, runs it, prints the ratio and
 writes benchmarks/results/symmetry.json.  See pair_symmetry.f90 for what is timed.
 Usage: python benchmarks/bench_symmetry.py [--n N] [--B B] [--repeats R]

@@ -72,6 +72,28 @@ def instrument(sim) -> dict:
     return acc
 
 
+_SWEEP_ACC = [None]  # the timers of the simulation being stepped, for the shared pair sweep
+
+
+def clock_pair_sweep() -> None:
+    """Time engine.pair_sums, the one sweep over the pairs every step makes (depth,
+    gradient and the velocity-gradient and viscous sums the terms ask for), into the
+    timers of the simulation named in _SWEEP_ACC."""
+    from dasph import engine
+    orig = engine.pair_sums
+
+    @functools.wraps(orig)
+    def wrapper(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return orig(*a, **k)
+        finally:
+            acc = _SWEEP_ACC[0]
+            if acc is not None:
+                acc["pair sweep"] = acc.get("pair sweep", 0.0) + time.perf_counter() - t0
+    engine.pair_sums = wrapper
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100_000)
@@ -106,11 +128,13 @@ def main(argv=None):
 
     # instrumented pass: per-hook times, minimum over repeats
     accs = [instrument(sim) for _, sim, _ in sims]
+    clock_pair_sweep()
     parts = [{} for _ in sims]
     for _ in range(args.repeats):
         for (name, sim, snap), acc, part in zip(sims, accs, parts):
             rewind(sim, snap)
             acc.clear()
+            _SWEEP_ACC[0] = acc
             t0 = time.perf_counter()
             for _ in range(k):
                 sim.step()
@@ -136,7 +160,7 @@ def main(argv=None):
     for r in rows:
         hooks = r["hooks_ms"]
         r["hooks"] = ", ".join(f"{key} {v:.2f}" for key, v in sorted(hooks.items(), key=lambda kv: -kv[1]))
-        r["hooks"] += f"; rest (depth sum, updates) {r['rest_ms']:.2f}"
+        r["hooks"] += f"; rest (pointwise updates, glue) {r['rest_ms']:.2f}"
     cols = [("variant", "variant", ""), ("ghosts", "ghosts", ",d"), ("copies", "copies", ",d"),
             ("pairs", "pairs", ",d"), ("t1_s", "ms/step 1 thr", ""), ("extra_1t_pct", "vs reference 1 thr (%)", "+.1f"),
             ("t2_s", "ms/step 2 thr", ""), ("extra_2t_pct", "vs reference 2 thr (%)", "+.1f"),

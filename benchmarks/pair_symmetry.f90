@@ -1,13 +1,15 @@
-! Is evaluating each pair once (and adding its contribution to both particles) faster
-! than the engine's evaluation from both sides?  A stand-alone timing of the depth and
-! depth-gradient sum (poly6 / spiky, 2-D) on a jittered lattice sorted by cell, with
-!   full: every particle gathers over its whole list (the engine's loop; any number of
-!         threads gives the same sums, since each particle owns its accumulators), and
-!   half: each unordered pair once, scattered to both ends (one thread; with more, two
-!         threads may update one particle, which needs atomics or per-thread copies, and
-!         the summation order, hence the result, would then depend on the threads).
+! Evaluating each pair once (adding its contribution to both particles) against evaluating
+! it from both sides, on the same particles: the measurement behind the engine's choice
+! (kernel_sums::pair_sums evaluates each pair once, over strips of cells in two colours, so
+! that the sums stay independent of the thread count).  A stand-alone, one-thread timing
+! of the depth and depth-gradient sum (poly6 / spiky, 2-D) on a jittered lattice sorted
+! by cell, with
+!   full: every particle gathers over its whole list (the engine's loop before the change;
+!         each particle owns its accumulators), and
+!   half: each unordered pair once, scattered to both ends (the engine's scheme, here
+!         without the strips, on one thread).
 ! The lists are built once; only the sums are timed (minimum of the repeats).
-! Usage (benchmarks/pair_symmetry.py compiles and runs it): pair_symmetry N B REPEATS
+! Usage (benchmarks/bench_symmetry.py compiles and runs it): pair_symmetry N B REPEATS
 program pair_symmetry
   use, intrinsic :: iso_fortran_env, only: dp => real64, i8 => int64
   implicit none

@@ -130,10 +130,8 @@ def report() -> str:
                 parts.append(f"engine {r['dims']}-D arrays (B/particle): " + ", ".join(
                     f"{k} {v / r['N']:.0f}" for k, v in sorted(r["arrays_bytes"].items(), key=lambda kv: -kv[1])))
     if terms:
-        rows = [dict(r, a=1e3 * r["t1_s"], b=1e3 * r["t2_s"], flag="disturbed" if r.get("disturbed") else "",
-                     hooks=", ".join(f"{k} {v:.2f}" for k, v in sorted(r["hooks_ms"].items(), key=lambda kv: -kv[1]))
-                     + f"; rest (depth sum, updates) {r.get('rest_ms', float('nan')):.2f}")
-                for r in terms["rows"]]
+        rows = [dict(r, a=1e3 * r["t1_s"], b=1e3 * r["t2_s"], flag="disturbed" if r.get("disturbed") else "")
+                for r in terms["rows"]]  # "hooks": the breakdown bench_terms.py wrote
         parts.append(markdown_table(rows, [
             ("variant", "effect", ""), ("ghosts", "ghosts", ",d"), ("copies", "copies", ",d"), ("pairs", "pairs", ",d"),
             ("a", "ms/step, 1 thread", ".1f"), ("extra_1t_pct", "vs reference", "+.1f"),
