@@ -315,3 +315,21 @@ def test_basin_material_beside_the_mouth_is_held_and_channel_material_is_wrapped
     np.testing.assert_allclose(y, [1.6, 1.05 - 2.0, -2.5, 0.3])
     np.testing.assert_allclose(x, [10.0, 9.6, 10.0, 9.1])
     np.testing.assert_allclose(u, [0.0, 0.5, 0.0, 1.0])
+
+
+def test_flow_that_reaches_the_basin_edge_is_reported_and_kept(tmp_path):
+    """INPUT.md: flow that reaches basin_width is reported in summary.json, never deleted."""
+    from dasph.runner import run_scene
+    base = {"scene": {"dims": 2, "t_end": 0.6}, "material": {"rheology": "frictionless"},
+            "topography": {"seg_length": [20.0], "seg_slope": [0.0], "s_start": -10.0, "basin_width": 1.2},
+            "release": {"s_min": -0.5, "s_max": 0.5, "y_min": -0.5, "y_max": 0.5, "depth": 0.3, "n_particles": 400},
+            "numerics": {"B": 4.0}, "output": {"times": [0.3]}}
+    sc = build_scene(base, tmp_path / "scene.nml")
+    res = run_scene(sc, tmp_path / "run", progress=False, plots=False, log=lambda *a: None)
+    s = res.summary
+    assert s["reached_basin_edge"] and s["max_abs_y_m"] >= 0.6
+    assert s["final_volume"] == pytest.approx(s["initial_volume"], rel=1e-12)  # nothing removed
+    base["topography"]["basin_width"] = 20.0
+    s2 = run_scene(build_scene(base, tmp_path / "scene2.nml"), tmp_path / "run2", progress=False, plots=False,
+                   log=lambda *a: None).summary
+    assert not s2["reached_basin_edge"] and s2["max_abs_y_m"] < 10.0

@@ -96,7 +96,8 @@ SCHEMA: dict[str, list[Key]] = {
            "arc radius (arc); for 'spline' the transition has the same length radius*|dtheta|", positive=True),
         _k("channel_end", "float", 1.0e30, "m", "s of the channel mouth; walls and periodic sides stop there"),
         _k("channel_width", "float", 2.0, "m", "dims = 2: width of the channel (y from -w/2 to w/2)", positive=True),
-        _k("basin_width", "float", 20.0, "m", "dims = 2: width of the unconfined runout region past the mouth",
+        _k("basin_width", "float", 20.0, "m", "dims = 2: width of the unconfined runout region past the mouth "
+           "(plots and deposit grid; flow that reaches its edge is reported in summary.json, never removed)",
            positive=True),
         _k("basin_length", "float", NONE, "m",
            "length of the runout region past the mouth, for plots and deposit grids (default: to the end of the bed)",
@@ -144,7 +145,7 @@ SCHEMA: dict[str, list[Key]] = {
            positive=True),
         _k("dt_growth", "float", 1.1, "-", "largest ratio of one step to the previous", minimum=1.0),
         _k("integrator", "str", "central", "-",
-           "position update: 'central' x += dt (U + U')/2 (eq. 39, PHYSICS.md) | 'symplectic' x += dt U "
+           "position update: 'central' x += dt (U + U')/2 (eq. 39, the prescribed form) | 'symplectic' x += dt U "
            "(bounded energy for undamped oscillations; see docs/physics.md)", choices=("central", "symplectic")),
         _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
            choices=("poly6", "gaussian")),
@@ -576,6 +577,11 @@ def validate(sc: Scene) -> Scene:
         x = getattr(mo, key)
         if x is not None and not bed[0] <= x <= bed[1]:
             raise InputError(p, "monitor", key, f"{x:g} m lies off the bed (s = {bed[0]:g} .. {bed[1]:g} m)")
+    if t.channel_end >= 1e29 and (mo.froude_s_min is None) != (mo.froude_s_max is None):
+        # without a channel mouth there is no default for the missing end
+        missing = "froude_s_max" if mo.froude_s_max is None else "froude_s_min"
+        raise InputError(p, "monitor", missing, "is required with the other end of the monitoring region when "
+                         "the scene has no channel mouth (&topography channel_end)")
     if mo.froude_s_min is not None and mo.froude_s_max is not None and mo.froude_s_min >= mo.froude_s_max:
         raise InputError(p, "monitor", "froude_s_max",
                          f"must exceed froude_s_min ({mo.froude_s_min:g} m), got {mo.froude_s_max:g}")

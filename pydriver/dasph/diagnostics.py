@@ -1,8 +1,9 @@
-"""Flow diagnostics of PHYSICS.md s. 9, as pure functions of particle arrays.
+"""Flow diagnostics of PHYSICS.md s. 9.
 
-Each function takes the arrays of the fluid particles only and a boolean mask or
-region; none keeps state, so each is tested against hand-computed values on small
-synthetic particle sets.
+Most are pure functions of the fluid particles' arrays and a mask or region, tested
+against hand-computed values on small synthetic particle sets; lateral_forces,
+deposit_grid and simulation_deposit read a Simulation or scene for the solver's
+state (pressure gradient, friction zones, kernel, grid).
 """
 from __future__ import annotations
 
@@ -137,7 +138,7 @@ def deposit_grid(sc, s, y, vol, hs, t=None):
     S, Y = np.meshgrid(np.arange(s0, float(np.max(s)) + hs, gs),
                        np.arange(-0.5 * top.basin_width, 0.5 * top.basin_width + gs, gs))
     H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
-                               np.ascontiguousarray(vol), engine.Kernel("poly6", 2, hs)).reshape(S.shape)
+                               np.ascontiguousarray(vol), engine.Kernel(sc.numerics.kernel, 2, hs)).reshape(S.shape)
     info = deposit_summary(S, Y, H, top.channel_end, 0.5 * top.channel_width, sc.monitor.contour_interval)
     info["grid_spacing"] = gs
     if t is not None:

@@ -19,6 +19,7 @@ class Monitor:
         self.every = mo.every
         self.mouth = t.channel_end
         self.half = 0.5 * t.channel_width
+        self.basin_width = t.basin_width
         has_mouth = self.mouth < 1e29
         self.fr_lo = mo.froude_s_min if mo.froude_s_min is not None else (self.mouth - 5.0 if has_mouth else None)
         self.fr_hi = mo.froude_s_max if mo.froude_s_max is not None else (self.mouth if has_mouth else None)
@@ -73,6 +74,8 @@ class Monitor:
             inside = (s >= self.fr_lo) & (s <= self.fr_hi)
             row["Fr"] = dg.froude(speed[inside], p.h[:nf][inside], sim.cos_t[inside], sim.g)
             row["n_in_region"] = int(inside.sum())
+        if sim.dims == 2:
+            row["max_abs_y"] = float(np.abs(y).max())
         if sim.dims == 2 and self.mouth < 1e29:
             row["spreading_angle"] = dg.spreading_angle(s, y, self.mouth, self.half, self.sc.monitor.spread_cutoff)
             past = s > self.mouth
@@ -100,6 +103,14 @@ class Monitor:
         fr = np.array([r["Fr"] for r in rows])
         return {"Fr_front": float(fr[0]), "Fr_mean": float(fr.mean()), "Fr_max": float(fr.max()),
                 "Fr_region_entry_s": rows[0]["t"]}
+
+    def basin_summary(self) -> dict:
+        """How far the flow spread across the slope, and whether it reached the edge of the
+        unconfined basin (|y| >= basin_width / 2): reported, the particles are kept."""
+        ys = [r["max_abs_y"] for r in self.rows if "max_abs_y" in r]
+        if not ys:
+            return {}
+        return {"max_abs_y_m": max(ys), "reached_basin_edge": bool(max(ys) >= 0.5 * self.basin_width)}
 
     def csv_text(self) -> str:
         keys = []

@@ -448,6 +448,10 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
         summary["error_E"] = errors
     summary["came_to_rest"] = bool(run.came_to_rest and status == "finished")
     summary.update(monitor.froude_summary())
+    summary.update(monitor.basin_summary())
+    if summary.get("reached_basin_edge"):
+        log(f"dasph: warning: the flow reached the edge of the basin (|y| = {summary['max_abs_y_m']:.3g} m >= "
+            f"basin_width/2 = {0.5 * sc.topography.basin_width:g} m); widen &topography basin_width")
     gauges = [{"s": float(g), "t_arrival": None if np.isnan(a) else float(a)}
               for g, a in zip(monitor.gauges, monitor.arrivals)]
     if gauges:
