@@ -2,7 +2,7 @@
 !> lists of `binning`
 !> (the particles after i in cell order within the support: nbr(nstart(i) : nstart(i) +
 !> counts(i) - 1)): each pair is evaluated once and added to both particles (W and
-!> lap W are symmetric, grad_j W_ji = -grad_i W_ij), which on one thread takes 0.64 of
+!> lap W are symmetric, grad_j W_ji = -grad_i W_ij), which on one thread takes 0.65 of
 !> the time of evaluating every pair from both sides (benchmarks/bench_symmetry.py).
 !>
 !> Only the first nt particles (the targets) receive sums; the others (ghosts, periodic

@@ -1,5 +1,5 @@
 !> Time-step control helpers (PHYSICS.md s. 7).  The driver combines them:
-!> dt = min(cfl l / max_signal_speed, viscous limit, 1.1 dt_prev, dt_max).
+!> dt = min(cfl l / max_signal_speed, viscous limit, dt_growth dt_prev, dt_max).
 module timestep
   use dasph_kinds, only: dp, ip
   use parallel_thresholds, only: min_pointwise

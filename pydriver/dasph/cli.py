@@ -1,5 +1,6 @@
 """Command line: ``dasph run SCENE.nml [--out DIR] [--set group.key=value ...]``,
-``dasph run --resume DIR`` and ``dasph check SCENE.nml``.  Input errors exit with
+``dasph run --resume DIR``, ``dasph check SCENE.nml``, and the sweeps' ``dasph sweep``
+and ``dasph report`` (dasph.sweep, docs/sweep.md).  Input errors exit with
 status 2 and a message naming the file, group and key, never a traceback; a run that
 fails (a step below dt_min) exits with 1; SIGINT and SIGTERM stop a run cleanly at
 the end of its step with a checkpoint (exit status 130 and 143, 128 + the signal)."""

@@ -2,8 +2,8 @@
 
 Storage order is fixed: fluid particles first, then ghosts (back wall, then
 gate).  The Fortran sums rely on it: only the first n_fluid particles move and
-are integrated; ghosts are neighbours (and carry their own neighbour lists for
-the wall depth of eq. 36).
+are integrated; ghosts are neighbours, and their depth (eq. 36) is the mean fluid
+depth found by a cell search around each ghost.
 """
 from __future__ import annotations
 
@@ -46,8 +46,8 @@ class Particles:
     ey: np.ndarray = None
     ident: np.ndarray = None      # particle identity (index at creation), kept through reordering
     spacing: float = 0.0          # lattice spacing of the release (m)
-    v_initial: float = 0.0        # V of one lattice particle at the release depth (ghost eq. 37)
-    h_initial: float = 0.0        # release depth (ghost eq. 37)
+    v_initial: float = 0.0        # ghost eq. 37 needs only v_initial / h_initial: the plan area
+    h_initial: float = 0.0        # of one lattice particle (stored as that area and 1)
 
     def __post_init__(self):
         n = len(self.x)

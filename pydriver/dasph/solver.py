@@ -1,17 +1,24 @@
 """The time loop: composes the Fortran core and the scene's terms.
 
 One step, from the state at time t (PHYSICS.md ss. 3-7):
-  1. cell lists and neighbour lists at the current positions (support l);
-  2. depths h = sum V W (fluid), then the terms' `after_depth` hooks (ghost walls);
+  1. the terms' `begin_step` and `copies` hooks (ghost volumes, periodic copies), then
+     cell lists and owned-pair lists at the current positions (support l);
+  2. one sweep over the pairs (engine.pair_sums): depths h = sum V W (fluid), the depth
+     gradient, and the velocity-gradient and viscous sums the terms ask for; then the
+     terms' `after_depth` hooks (ghost wall depths);
   3. bed slope at each particle (skipped on a single plane), sigma_z/(rho h) = g cos
      theta plus the terms' `normal_stress` hooks (curvature);
-  4. dt = min(cfl l / max(|U| + sqrt(k g_n h)), term limits, growth * dt_prev, dt_max);
-  5. `prepare` hooks (depth gradient, strain rates), then with the chosen dt:
+  4. dt = min(cfl l / max(|U| + sqrt(k g_n h)), term limits, growth * dt_prev, dt_max),
+     stopping with StepFailure below dt_min;
+  5. `prepare` hooks (finish the sweep's sums: strain rates), then with the chosen dt:
      gravity along the bed, `drive` hooks, U* = U + dt a, `resist` hooks, and
-     x += dt (U + U')/2.  A step that produces a non-finite value is undone and
-     retried with half the step; below dt_min the run stops (StepFailure) with
-     the offending particles saved;
-  6. l = B mean(V/h) (1-D) or B sqrt(mean(V/h)) (2-D) for the next step.
+     x += dt (U + U')/2 (or x += dt U with integrator = 'symplectic'), then the
+     `after_move` hooks (walls, periodic sides, basin edge).  A step that produces a
+     non-finite value is undone and retried with half the step; below dt_min the run
+     stops (StepFailure) with the offending particles saved;
+  6. l = B mean(V/h) (1-D) or B sqrt(mean(V/h)) (2-D) for the next step; every 25 steps
+     the fluid particles are re-sorted by cell (memory locality), their per-particle
+     results with them.
 """
 from __future__ import annotations
 

@@ -1,13 +1,21 @@
 """Physical terms: the scene decides which exist, and only those are computed.
 
-Each term is an object with a name and up to four hooks the solver calls in
-order every step (a term implements only the hooks it needs):
+Each term is an object with a name and the hooks the solver calls in order every
+step (a term implements only the hooks it needs, and lists them in ``hooks``):
 
+  ``begin_step(sim)``      before the neighbour search (ghost volumes of eq. 37);
+  ``copies``               ``make_copies(sim)`` adds periodic copies to the sums;
   ``after_depth(sim)``     once the depths are summed (ghost wall depths);
   ``normal_stress(sim)``   adds to sigma_z / (rho h) (curvature);
-  ``prepare(sim)``         dt-independent sums (depth gradient, strain rates);
+  ``prepare(sim)``         dt-independent work (finishing the strain-rate sums);
   ``drive(sim, dt)``       adds accelerations to (ax, ay) (pressure, viscosity);
-  ``resist(sim, dt)``      acts on the tentative velocity (basal friction).
+  ``resist(sim, dt)``      acts on the tentative velocity (basal friction);
+  ``after_move(sim)``      after the positions move (walls, periodic sides, basin edge).
+
+A term may also give the solver's one pair sweep buffers to fill (``gradient_buffers``,
+``velocity_buffers``, ``viscous_buffers``), a time-step limit (``dt_limit``), room for
+copies (``copy_capacity``), and names the arrays that follow the particles when these
+are re-sorted (``per_particle``).
 
 Gravity along the bed and the bed-normal gravity are always present (every
 scene has g); everything else is assembled by :func:`assemble_terms` from the
