@@ -232,11 +232,13 @@ def gauge_depths(sc, out: Path) -> Path | None:
     return save_figure(fig, Path(out) / "gauge_depths.png", dpi=130)
 
 
-def deposit_map(sc, out: Path, sim) -> tuple[Path, dict] | None:
+def deposit_map(sc, out: Path, sim, grid=None) -> tuple[Path, dict] | None:
     """Plan-view deposit depth with contours every contour_interval (the paper's Fig. 13a),
-    flume, transition and pad outlines drawn; returns the path and the deposit summary."""
+    flume, transition and pad outlines drawn; returns the path and the deposit summary.
+    grid: the (S, Y, H, summary) of diagnostics.simulation_deposit when the caller has it."""
     from . import diagnostics
-    grid = diagnostics.simulation_deposit(sim) if sim is not None else None
+    if grid is None and sim is not None:
+        grid = diagnostics.simulation_deposit(sim)
     if grid is None:
         return None
     S, Y, H, info = grid
@@ -368,8 +370,8 @@ def animation(sc, out: Path, frames) -> Path | None:
     return path
 
 
-def scene_plots(sc, out: Path, sim=None) -> list[Path]:
-    """The plots a scene calls for."""
+def scene_plots(sc, out: Path, sim=None, deposit=None) -> list[Path]:
+    """The plots a scene calls for (deposit: the final deposit grid, if already summed)."""
     from .runner import analytic_reference
     paths = []
     first = depth_profiles(sc, out, analytic_reference(sc)) if sc.scene.dims == 1 else plan_views(sc, out)
@@ -379,7 +381,7 @@ def scene_plots(sc, out: Path, sim=None) -> list[Path]:
         p = fn(sc, out)
         if p:
             paths.append(p)
-    dep = deposit_map(sc, out, sim)
+    dep = deposit_map(sc, out, sim, deposit)
     if dep:
         paths.append(dep[0])
     return paths

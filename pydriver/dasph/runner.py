@@ -155,6 +155,7 @@ class _Run:
         self.came_to_rest = False
         self.settle_duration = None
         self.errors, self.extents = [], []
+        self.deposit = None              # (S, Y, H, summary) of the final deposit grid
         self.v0 = released_volume(sc, sim)
         self.since_checkpoint = 0.0
         self.wall_before = 0.0           # wall time of the sessions before a resume
@@ -400,7 +401,7 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
 
     if (sc.output.plots if plots is None else plots):
         from . import plots as plotmod
-        for path in plotmod.scene_plots(sc, out, sim):
+        for path in plotmod.scene_plots(sc, out, sim, deposit=run.deposit):
             log(f"dasph: wrote {path}")
     if status == "finished":
         for f in (out / CHECKPOINT, out / "free_field" / CHECKPOINT):
@@ -467,7 +468,7 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
     if sc.topography.channel_end < 1e29:
         summary["runout_s"] = extents[-1]["front_s"] if extents else None
     from .diagnostics import simulation_deposit
-    grid = simulation_deposit(sim)
+    grid = run.deposit = simulation_deposit(sim)  # the deposit map draws this grid too
     if grid is not None:
         summary["deposit"] = grid[3]
     table = observation_table(sc, extents)
