@@ -363,10 +363,13 @@ def animation(sc, out: Path, frames) -> Path | None:
 
     anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
     path = Path(out) / "animation.gif"
-    tmp = Path(out) / ".animation.tmp.gif"
-    anim.save(tmp, writer=PillowWriter(fps=8))
-    tmp.replace(path)
-    plt.close(fig)
+    tmp = Path(out) / ".animation.tmp.gif"  # the writer takes the format from the suffix
+    try:
+        anim.save(tmp, writer=PillowWriter(fps=8))
+        tmp.replace(path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -393,14 +393,12 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
         for r in ratio:
             log(f"dasph:   barrier {r['distance']:5.1f} m past the mouth: F/L 3-D {r['F3d']:10.4g} N/m, "
                 f"free field {r['Ffree']:10.4g} N/m, ratio {r['ratio']:.3f}")
-    if run.monitor.frames:
-        from . import plots as plotmod
-        path = plotmod.animation(sc, out, run.monitor.frames)
-        if path:
-            log(f"dasph: wrote {path}")
-
     if (sc.output.plots if plots is None else plots):
         from . import plots as plotmod
+        if run.monitor.frames:
+            path = plotmod.animation(sc, out, run.monitor.frames)
+            if path:
+                log(f"dasph: wrote {path}")
         for path in plotmod.scene_plots(sc, out, sim, deposit=run.deposit):
             log(f"dasph: wrote {path}")
     if status == "finished":
@@ -410,11 +408,13 @@ def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: boo
 
 
 def remove_temporaries(out: Path) -> None:
-    """Delete the temporary files (.NAME.XXXX.tmp) of writes a killed run never finished;
-    nothing reads them, and the files under final names are complete."""
+    """Delete the temporary files (.NAME.XXXX.tmp, and the animation's .animation.tmp.gif)
+    of writes a killed run never finished; nothing reads them, and the files under final
+    names are complete."""
     for folder in (out, out / "snapshots"):
-        for f in folder.glob(".*.tmp"):
-            f.unlink(missing_ok=True)
+        for pattern in (".*.tmp", ".*.tmp.gif"):
+            for f in folder.glob(pattern):
+                f.unlink(missing_ok=True)
 
 
 def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
