@@ -36,7 +36,7 @@ def _load_runs(out: Path, rows) -> list[dict]:
         runs.append({"folder": folder, "summary": summary, "sc": sc,
                      "material": MATERIALS.get(sc.material.rheology, sc.material.rheology),
                      "L": sc.topography.channel_end, "V": round(summary["initial_volume"], 1),
-                     "Fr": summary.get("Fr_front", math.nan)})
+                     "Fr": summary.get("Fr_front", math.nan), "deposit": summary.get("deposit")})
     return runs
 
 
@@ -133,8 +133,7 @@ def deposit_figure(out, runs) -> Path | None:
             ax.set_xticks([])
             ax.set_yticks([])
             continue
-        S, Y, H, info = dep
-        r["deposit"] = info
+        S, Y, H, _ = dep
         c = r["sc"].monitor.contour_interval
         levels = np.arange(c, max(H.max(), 2 * c) + 1e-9, c)
         ax.contourf(S - r["L"], Y, H, levels=levels, cmap="YlOrBr", extend="max")
@@ -282,8 +281,8 @@ def findings(runs) -> list[str]:
         for d in D:
             run_past[d["V"]].append(d["summary"].get("runout_s", math.nan) - d["L"])
         txt = ", ".join(f"{V:g} m^3: {np.nanmean(v):.1f} m" for V, v in sorted(run_past.items()))
-        beside = [d["deposit"]["share_beside_mouth"] for d in D if "deposit" in d]
-        peak = [d["deposit"]["s_of_max_depth"] - d["L"] for d in D if "deposit" in d]
+        beside = [d["deposit"]["share_beside_mouth"] for d in D if d.get("deposit")]
+        peak = [d["deposit"]["s_of_max_depth"] - d["L"] for d in D if d.get("deposit")]
         extra = ""
         if beside:
             extra = (f" Share of the deposit beside the mouth: {100 * min(beside):.0f}-{100 * max(beside):.0f} %; "
