@@ -109,15 +109,12 @@ class EarthPressure(PressureGradient):
         p = sim.p
         nf = p.n_fluid
         dudx, dudy, dvdx, dvdy = self.grad
-        if not sim.gate_open:
-            # the mass settling behind the closed gate is at rest, where k = 1 (PHYSICS.md s. 6);
-            # k evolves from the release on
-            engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
-                                            self.dhdx, self.dhdy, sim.ax, sim.ay, n=nf)
-            return
-        engine._core.earth_pressure_update(dt, self.stiffness, self.cos2_int, self.tan_b,
-                                           p.ex[:nf], p.ey[:nf], dudx, dudy, dvdx, dvdy,
-                                           p.kx[:nf], p.ky[:nf], n=nf)
+        # the mass settling behind the closed gate is at rest, where k = 1 (PHYSICS.md s. 6);
+        # k evolves from the release on
+        if sim.gate_open:
+            engine._core.earth_pressure_update(dt, self.stiffness, self.cos2_int, self.tan_b,
+                                               p.ex[:nf], p.ey[:nf], dudx, dudy, dvdx, dvdy,
+                                               p.kx[:nf], p.ky[:nf], n=nf)
         engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
                                         self.dhdx, self.dhdy, sim.ax, sim.ay, n=nf)
 
