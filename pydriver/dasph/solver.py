@@ -112,13 +112,7 @@ class Simulation:
         """
         p = self.p
         nf, n = p.n_fluid, p.n
-        cap = n + self._copy_capacity()
-        self.ext = {}
-        for name in ("x", "y", "vol", "u", "v"):
-            buf = np.zeros(cap)
-            buf[:n] = getattr(p, name)
-            setattr(p, name, buf[:n])
-            self.ext[name] = buf
+        self._extend(n + self._copy_capacity())
         self.n_all = n
         self.ax, self.ay, self.gn = np.zeros(nf), np.zeros(nf), np.zeros(nf)
         self.sin_t, self.cos_t = np.zeros(nf), np.zeros(nf)
@@ -142,16 +136,26 @@ class Simulation:
 
     def grow_copies(self, needed: int):
         """Enlarge the buffers so that `needed` periodic copies fit."""
-        p = self.p
-        n = p.n
-        if n + needed <= len(self.ext["x"]):
-            return
-        cap = n + int(1.5 * needed) + 16
+        n = self.p.n
+        if n + needed > len(self.ext["x"]):
+            self._extend(n + int(1.5 * needed) + 16)
+
+    def _extend(self, cap: int):
+        """Buffers of cap entries for positions, volumes and velocities; the particle
+        arrays become views of their first n entries (the copies follow them)."""
+        p, n = self.p, self.p.n
+        self.ext = {}
         for name in ("x", "y", "vol", "u", "v"):
             buf = np.zeros(cap)
             buf[:n] = getattr(p, name)
             setattr(p, name, buf[:n])
             self.ext[name] = buf
+
+    def make_copies(self) -> None:
+        """The terms' periodic copies after the particles' own entries (n_all in all)."""
+        self.n_all = self.p.n
+        for t in self._hooks["copies"]:
+            self.n_all = self.p.n + t.make_copies(self)
 
     def all_particles(self, name: str) -> np.ndarray:
         """Particles and their periodic copies (the neighbours of the sums)."""
@@ -181,9 +185,7 @@ class Simulation:
         p = self.p
         for t in self._hooks["begin_step"]:
             t.begin_step(self)
-        self.n_all = p.n
-        for t in self._hooks["copies"]:
-            self.n_all = p.n + t.make_copies(self)
+        self.make_copies()
         self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
         # every pair sum of the step in one sweep: the depth, its gradient, and the velocity
         # and viscous sums of the terms that ask for them
@@ -425,22 +427,17 @@ class Simulation:
         """Energy of the fluid at the current positions (J; J/m in a quasi-2-D phase):
         kinetic 0.5 rho V |U|^2, potential rho V g z_b(s) of the bed under each particle
         (z_b = 0 at s = 0) and internal 0.5 rho g cos(theta) V h, the potential of the
-        column above the bed (h from a fresh depth sum, so nothing of the step state is
-        touched).  On a plane the frictionless equations conserve their sum; where the
+        column above the bed (h from a fresh depth sum; the particles and the step's
+        results are not touched, the periodic copies are rebuilt).  On a plane the frictionless equations conserve their sum; where the
         slope varies the pressure -g_n grad h has no potential and the sum changes by
         0.5 rho V h dg_n along each path (docs/physics.md)."""
         p, nf = self.p, self.p.n_fluid
         rho, g = self.sc.material.rho, self.g
-        n_all = self.n_all
-        n = p.n
-        for t in self._hooks["copies"]:
-            n = p.n + t.make_copies(self)
-        self.n_all = n
+        self.make_copies()
         nb = engine.Neighbours()
         nb.build(self.all_particles("x"), self.all_particles("y"), nf, self.kernel.support)
         h = np.zeros(nf)
         engine.depth_sum(nb, self.all_particles("vol"), self.kernel, h, nt=nf)
-        self.n_all = n_all
         sin_t, cos_t = np.zeros(nf), np.zeros(nf)
         b = self.bed
         engine._core.bed_slope(p.x[:nf], b.tab_s0, b.tab_ds, b.theta_tab, sin_t, cos_t, n=nf)
