@@ -41,11 +41,12 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def write_json(path: Path, obj) -> None:
-    atomic_write_text(Path(path), json.dumps(obj, indent=2, default=_jsonable) + "\n")
+    atomic_write_text(Path(path), json.dumps(obj, indent=2, default=jsonable) + "\n")
 
 
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
+def jsonable(o):
+    """JSON for the NumPy scalars and arrays and the paths of records (json's default=)."""
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     if isinstance(o, np.ndarray):
         return o.tolist()

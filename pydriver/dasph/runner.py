@@ -13,7 +13,8 @@ from . import engine
 from .analytic import DamBreak, error_norm
 from .config import InputError, Scene, write_namelist
 from .monitor import Monitor
-from .output import atomic_write_text, check_writable, snapshot_arrays, write_json, write_npz
+from .output import (atomic_write_bytes, atomic_write_text, check_writable, jsonable, snapshot_arrays, write_json,
+                     write_npz)
 from .progress import Progress
 from .solver import Simulation, StepFailure
 
@@ -75,7 +76,6 @@ class Sensors:
     def write(self, path: Path):
         head = "t," + ",".join(f"h_s{s:g}_y{y:g}" for s, y in zip(self.s, self.y))
         text = head + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row) for row in self.rows) + "\n"
-        from .output import atomic_write_text
         atomic_write_text(path, text)
 
 
@@ -187,8 +187,7 @@ class _Run:
             self.log(f"dasph: gate opened after {self.settle_duration:.3g} s of settling")
             self.phase = "release"
         if self.phase == "release":  # the first records, at t = 0
-            self.sensors.record(sim)
-            self.monitor.step(sim)
+            self.tick(sim)
             self.phase = "run"
             return True
         if self.phase == "done":
@@ -248,7 +247,7 @@ class _Run:
             arrays[f"frames_{name}"] = np.concatenate([f[j + 1] for f in frames]) if frames else np.zeros(0)
         arrays["frames_t"] = np.array([f[0] for f in self.monitor.frames], float)
         arrays["frames_n"] = np.array([len(f[1]) for f in self.monitor.frames], np.int64)
-        write_npz(self.out / CHECKPOINT, meta=np.array(json.dumps(meta, default=_jsonable)), **arrays)
+        write_npz(self.out / CHECKPOINT, meta=np.array(json.dumps(meta, default=jsonable)), **arrays)
         self.since_checkpoint = 0.0
 
     @classmethod
@@ -296,7 +295,6 @@ def recorded_scene(sc: Scene, out: Path | None = None) -> Scene:
         src = (Path(sc.path).parent / r.file).resolve()
         dst = (Path(out) / name).resolve()
         if src != dst:
-            from .output import atomic_write_bytes
             atomic_write_bytes(dst, src.read_bytes())
         return dataclasses.replace(sc, release=dataclasses.replace(r, file=name), path=Path(out) / "resolved.nml")
     return dataclasses.replace(sc, release=dataclasses.replace(r, file=name))
@@ -306,12 +304,6 @@ def resolved_text(sc: Scene) -> str:
     """resolved.nml of a run of this scene, exactly as run_scene writes it."""
     from .config import namelist_text
     return namelist_text(recorded_scene(sc))
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(type(o))
 
 
 def run_scene(sc: Scene, out: Path, progress: bool = True, log=print, plots: bool | None = None,
