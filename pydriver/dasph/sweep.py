@@ -33,6 +33,8 @@ import f90nml
 
 from .config import SCHEMA, InputError, _suggest, load_scene
 from .output import atomic_write_text, check_writable, write_json
+from .runner import resolved_text  # the text a run's resolved.nml holds: its hash names the run
+from .study import paper_study_figures
 
 MODES = ("grid", "zip")
 SWEEP_KEYS = ("base", "name", "mode", "jobs", "threads_per_run")
@@ -93,11 +95,6 @@ class Sweep:
 
 # ---------------------------------------------------------------------------
 # the sweep file
-
-def resolved_text(scene) -> str:
-    """The resolved namelist of a scene: the text a run's resolved.nml will hold."""
-    from .runner import resolved_text as run_resolved_text
-    return run_resolved_text(scene)
 
 
 def run_hash(text: str) -> str:
@@ -366,10 +363,7 @@ def _record_lost(task: dict, error: str) -> dict:
 
 
 def _read_record(task: dict):
-    try:
-        return json.loads((Path(task["folder"]) / "run.json").read_text())
-    except (OSError, ValueError):
-        return None
+    return _load_json(Path(task["folder"]) / "run.json")
 
 
 class _Progress:
@@ -684,7 +678,7 @@ def spread_rows(columns, rows, skip=()) -> list[dict]:
 
 # Paper figures and other report pages: functions f(out, columns, rows) -> paths
 # written, called by report() after the tables.
-FIGURES: list = []
+FIGURES: list = [paper_study_figures]  # the paper's study, for sweeps that carry the barrier comparison
 
 
 def report(out, columns=None, log=print) -> list[Path]:
@@ -771,9 +765,3 @@ def _cmd_report(args) -> int:
     for path in report(args.dir, columns):
         print(f"dasph: wrote {path}")
     return 0
-
-
-# the paper's parametric-study figures, for sweeps whose runs carry the barrier comparison
-from .study import paper_study_figures  # noqa: E402
-
-FIGURES.append(paper_study_figures)
