@@ -127,6 +127,17 @@ def test_resume_from_the_last_periodic_checkpoint_after_a_crash(tmp_path):
     assert res.summary["steps"] == ref.summary["steps"]
 
 
+def test_resume_names_a_damaged_checkpoint_instead_of_raising(tmp_path, capsys):
+    out = tmp_path / "run"
+    sc = load_scene(INPUTS / "lab_water.nml", ["release.spacing=0.02", *LAB])
+    assert run_scene(sc, out, progress=False, log=quiet, stop=lambda: True).summary["status"] == "interrupted"
+    with np.load(out / "checkpoint.npz") as z:
+        data = {k: z[k] for k in z.files if k != "sensor_rows"}
+    np.savez(out / "checkpoint.npz", **data)
+    assert main(["run", "--resume", str(out)]) == 2
+    assert "checkpoint.npz: the checkpoint lacks 'sensor_rows'" in capsys.readouterr().err
+
+
 def test_resume_refuses_a_checkpoint_of_another_scene(tmp_path, capsys):
     out = tmp_path / "run"
     sc = load_scene(INPUTS / "lab_water.nml", ["release.spacing=0.02", *LAB])

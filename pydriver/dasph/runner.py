@@ -261,24 +261,27 @@ class _Run:
             raise InputError(path, None, None, f"cannot read the checkpoint ({exc})") from None
         if meta.get("format") != CHECKPOINT_FORMAT:
             raise InputError(path, None, None, f"checkpoint format {meta.get('format')} is not {CHECKPOINT_FORMAT}")
-        if meta["resolved"] != resolved_text(sc):
+        if meta.get("resolved") != resolved_text(sc):
             raise InputError(path, None, None, "belongs to a different scene than resolved.nml in the same folder")
-        state = dict(meta["sim"])
-        state.update({k: v for k, v in data.items() if k.startswith("p_")})
-        sim = Simulation.from_state(sc, state)
-        run = cls(sc, sim, out, log)
-        for k, v in meta["run"].items():
-            setattr(run, k, v)
-        for k, v in meta["monitor"].items():
-            setattr(run.monitor, k, v)
-        for k in cls._MONITOR_ARRAYS:
-            setattr(run.monitor, k, data[f"monitor_{k}"])
-        run.sensors.next_t = meta["sensors_next_t"]
-        run.sensors.rows = [list(r) for r in data["sensor_rows"]]
-        ends = np.cumsum(data["frames_n"])
-        run.monitor.frames = [(t, *(data[f"frames_{n}"][e - m:e] for n in ("s", "y", "h")))
-                              for t, m, e in zip(data["frames_t"].tolist(), data["frames_n"], ends)]
-        run.wall_before = meta["wall_time_s"]
+        try:
+            state = dict(meta["sim"])
+            state.update({k: v for k, v in data.items() if k.startswith("p_")})
+            sim = Simulation.from_state(sc, state)
+            run = cls(sc, sim, out, log)
+            for k, v in meta["run"].items():
+                setattr(run, k, v)
+            for k, v in meta["monitor"].items():
+                setattr(run.monitor, k, v)
+            for k in cls._MONITOR_ARRAYS:
+                setattr(run.monitor, k, data[f"monitor_{k}"])
+            run.sensors.next_t = meta["sensors_next_t"]
+            run.sensors.rows = [list(r) for r in data["sensor_rows"]]
+            ends = np.cumsum(data["frames_n"])
+            run.monitor.frames = [(t, *(data[f"frames_{n}"][e - m:e] for n in ("s", "y", "h")))
+                                  for t, m, e in zip(data["frames_t"].tolist(), data["frames_n"], ends)]
+            run.wall_before = meta["wall_time_s"]
+        except KeyError as exc:  # a checkpoint of this format always has them: the file is damaged
+            raise InputError(path, None, None, f"the checkpoint lacks {exc}") from None
         return run
 
 
