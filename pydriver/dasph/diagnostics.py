@@ -73,12 +73,12 @@ def lateral_forces(sim, mask) -> dict:
     """Per-particle y-forces (N) of pressure gradient, basal friction and turbulence of the
     fluid particles in mask, from the solver's current state, split per side (eq. 46)."""
     from . import engine
-    from .terms import BasalFriction, PressureGradient
+    from .terms import BasalFriction, EarthPressure, PressureGradient
     p, nf = sim.p, sim.p.n_fluid
     rho = sim.sc.material.rho
     pg = next(t for t in sim.terms if isinstance(t, PressureGradient))
     ax, ay = np.zeros(nf), np.zeros(nf)
-    if hasattr(pg, "grad"):
+    if isinstance(pg, EarthPressure):
         engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
                                         pg.dhdx, pg.dhdy, ax, ay, n=nf)
     else:
