@@ -329,6 +329,14 @@ def main(argv=None):
                                "stats": {k: ensemble_stats(members, k) for k in ("F3d", "Ffree", "Ffree_2d", "ratio")}}
         if a.part in ("lab", "all"):
             res["lab"] = {name: [lab_run(name, ds) for ds in LAB_SPACINGS] for name in ("lab_water", "lab_sand")}
+        # merge into the file as it is now, so that parts run at the same time in two processes
+        # (one per core) each keep the other's results
+        parts = {"convergence": ("convergence", "converged", "consistency"), "ensemble": ("ensemble",),
+                 "lab": ("lab",)}
+        mine = [k for p, keys in parts.items() if a.part in (p, "all") for k in keys if k in res]
+        current = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+        current.update({k: res[k] for k in mine + ["load_window", "lab_default", "commit", "date"]})
+        res = current
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
         RESULTS.write_text(json.dumps(res, indent=1, default=float))
     figure(res)
