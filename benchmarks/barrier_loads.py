@@ -98,7 +98,7 @@ def _collect(out: Path, name, spacing, spacing_y) -> dict:
             "rows": rows}
 
 
-LAB_SPACINGS = (0.01, 0.007, 0.005)
+LAB_SPACINGS = (0.007, 0.005, 0.0035)   # 1653, 3200 (shipped) and about 6500 particles
 
 
 def lab_run(name: str, spacing: float) -> dict:
