@@ -222,24 +222,45 @@ def impact_ratios(out, runs) -> Path:
     return save_figure(fig, out / "study_impact.png", dpi=130)
 
 
+def members(runs) -> list[list[dict]]:
+    """The runs grouped by material, volume and channel length: more than one run in a group
+    are members of an ensemble (the sweep varies the particle spacing too), whose spread is the
+    spread of the model's answer at that point of the study."""
+    groups: dict = {}
+    for r in runs:
+        groups.setdefault((r["material"], r["V"], r["L"]), []).append(r)
+    return [groups[k] for k in sorted(groups, key=lambda k: (k[0], k[1], np.nanmean([r["Fr"] for r in groups[k]])))]
+
+
+def _ratios(group) -> np.ndarray:
+    """(members, distances) impact-force ratios of a group, NaN where neither run loads a line."""
+    return np.array([[x["ratio"] for x in r["summary"]["impact_force_ratio"]] for r in group], float)
+
+
 def design_table(runs) -> tuple[list[str], list[list]]:
-    """Reduction factor (3-D / free field) on the free-field design force at each barrier
-    distance, per material, volume and Fr_front, and the distance beyond which the
-    reduction exceeds 50 % (the ratio stays below 0.5 from there on)."""
+    """Reduction factor (with spreading / free field) on the free-field design load at each
+    barrier distance, per material, volume and Fr_front, and the distance beyond which the
+    reduction exceeds 50 % (the ratio stays below 0.5 from there on).  A point of the study
+    run as an ensemble shows the members' mean with their range."""
     dists = [x["distance"] for x in runs[0]["summary"]["impact_force_ratio"]] if runs else []
-    head = ["material", "V (m^3)", "L (m)", "Fr_front"] + [f"{d:g} m" for d in dists] + ["50 % beyond (m)"]
+    head = ["material", "V (m^3)", "L (m)", "Fr_front", "members"] + [f"{d:g} m" for d in dists] + ["50 % beyond (m)"]
     body = []
-    for r in sorted(runs, key=lambda r: (r["material"], r["V"], r["Fr"])):
-        rat = [x["ratio"] for x in r["summary"]["impact_force_ratio"]]
+    for group in members(runs):
+        q = _ratios(group)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a line that no member loads
+            rat, lo, hi = np.nanmean(q, axis=0), np.nanmin(q, axis=0), np.nanmax(q, axis=0)
         beyond = None
         for k in range(len(rat)):
-            tail = [q for q in rat[k:] if not math.isnan(q)]
-            if tail and all(q < 0.5 for q in tail):
+            tail = [x for x in rat[k:] if not math.isnan(x)]
+            if tail and all(x < 0.5 for x in tail):
                 beyond = dists[k]
                 break
-        body.append([r["material"], f"{r['V']:g}", f"{r['L']:g}", f"{r['Fr']:.2f}"]
-                    + ["-" if math.isnan(q) else f"{q:.2f}" for q in rat]
-                    + ["none" if beyond is None else f"{beyond:g}"])
+        cells = ["-" if math.isnan(m) else (f"{m:.2f}" if len(group) == 1 else f"{m:.2f} ({a:.2f}-{b:.2f})")
+                 for m, a, b in zip(rat, lo, hi)]
+        r = group[0]
+        body.append([r["material"], f"{r['V']:g}", f"{r['L']:g}", f"{np.nanmean([g['Fr'] for g in group]):.2f}",
+                     f"{len(group)}"] + cells + ["none" if beyond is None else f"{beyond:g}"])
     return head, body
 
 
@@ -363,10 +384,15 @@ def paper_study_figures(out, columns, rows) -> list[Path]:
     head, body = design_table(runs)
     from .output import atomic_write_text
     table = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in body]
+    reference = runs[0]["summary"].get("free_field_reference", "quasi-2-D")
     atomic_write_text(out / "design_table.md", "# Barrier design: reduction factor on the free-field force\n\n"
-                      "F/L with spreading (quasi-3-D) over F/L free field (quasi-2-D), maxima over time, at each "
-                      "barrier distance downstream of the mouth; '-' where neither run reaches the line. Last "
-                      "column: the distance beyond which the reduction exceeds 50 %.\n\n" + "\n".join(table) + "\n")
+                      "Design line load with spreading (quasi-3-D) over that of the free field "
+                      f"({reference}), at each barrier distance downstream of the mouth; the design load is the "
+                      "maximum over time of the running mean of the kernel-interpolated line load (docs/physics.md, "
+                      "\"Barrier line loads\"). '-' where neither run reaches the line; where a point of the study "
+                      "has several members (an ensemble of particle spacings), the mean and the members' range. "
+                      "Last column: the distance beyond which the reduction exceeds 50 %.\n\n"
+                      + "\n".join(table) + "\n")
     atomic_write_text(out / "design_table.csv", ",".join(head) + "\n" + "\n".join(",".join(r) for r in body) + "\n")
     atomic_write_text(out / "findings.md", "# Findings of the parametric study\n\n"
                       f"{len(runs)} runs ({sum(r['material'] == 'water' for r in runs)} water, "
