@@ -123,3 +123,25 @@ def test_deposit_contours_are_fine_where_shallow_and_coarser_where_deep():
     assert np.allclose(levels[:10], np.arange(1, 11) * 0.02) and len(levels) <= 20
     assert stated == "contours every 0.02 m up to 0.2 m, then every 0.25 m"  # (2.4 - 0.2) / 0.25 <= 10 lines
     assert np.allclose(np.diff(levels[9:]), 0.25)
+
+
+def test_every_record_names_the_dasph_version_and_commit_that_wrote_it(site):
+    """resolved.nml opens with a comment line naming the build; the CSV records stay plain
+    (a '#' line above the header is taken as the header by np.genfromtxt(names=True)), and
+    run_files.json names the build for each of them."""
+    import subprocess
+    from dasph import __version__
+    out, summary = site
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    first = (out / "resolved.nml").read_text().splitlines()[0]
+    assert first.startswith(f"! written by dasph {__version__} (git commit {commit or 'unknown'}"), first
+    assert load_scene(out / "resolved.nml").material.rho == load_scene(SITE).material.rho
+    listed = json.loads((out / "run_files.json").read_text())
+    assert listed["dasph_version"] == summary["dasph_version"] == __version__
+    assert (listed["git_commit"] or "unknown").startswith(commit or "unknown")
+    csvs = sorted(f.relative_to(out).as_posix() for f in out.rglob("*.csv"))
+    assert {"design_report.csv", "monitor.csv", "impact_force.csv"} <= set(csvs)
+    assert set(csvs) <= set(listed["written"])
+    for name in csvs:
+        header = (out / name).read_text().splitlines()[0]
+        assert not header.startswith("#") and header.split(",")[0] in ("t", "t_s", "distance_m"), (name, header)

@@ -38,10 +38,13 @@ def write_sweep(path, vary, mode=None, sweep_extra="", fixed=QUICK_FIXED, base=R
 
 
 def direct_run(folder, extra):
-    """A run made without the sweep runner: (summary, bytes of its resolved.nml)."""
+    """A run made without the sweep runner: (summary, bytes of its resolved.nml below
+    the line that names the dasph build)."""
     sc = load_scene(RITTER, ["numerics.threads=1", *QUICK, *extra])
     res = run_scene(sc, folder, progress=False, log=lambda m: None)
-    return res.summary, (Path(folder) / "resolved.nml").read_bytes()
+    stamp, body = (Path(folder) / "resolved.nml").read_text().split("\n", 1)
+    assert stamp.startswith("! written by dasph ")
+    return res.summary, body.encode()
 
 
 def read_csv(path):
@@ -153,7 +156,7 @@ def test_results_table_holds_the_values_and_the_summary_scalars_of_direct_runs(t
         assert float(row[col["error_E[-1].E"]]) == summary["error_E"][-1]["E"]
         assert float(row[col["extent[-1].front_s"]]) == summary["extent"][-1]["front_s"]
         folder = tmp_path / "out" / "runs" / row[col["hash"]]
-        assert (folder / "resolved.nml").read_bytes() == resolved
+        assert (folder / "resolved.nml").read_bytes().split(b"\n", 1)[1] == resolved
         with np.load(folder / "snapshots" / "0001.npz") as z, \
                 np.load(tmp_path / f"d_{depth}_{B}" / "snapshots" / "0001.npz") as zd:
             np.testing.assert_array_equal(z["h"], zd["h"])

@@ -925,9 +925,22 @@ def namelist_text(scene: Scene) -> str:
 
 
 def write_namelist(scene: Scene, path) -> None:
-    """Write the fully resolved scene (every key with the value used)."""
-    from .output import atomic_write_text
-    atomic_write_text(Path(path), namelist_text(scene))
+    """Write the fully resolved scene (every key with the value used), below a comment
+    line naming the dasph version and commit that wrote it (namelist_body drops it)."""
+    from .output import atomic_write_text, build_text
+    atomic_write_text(Path(path), f"{STAMP}{build_text()}\n" + namelist_text(scene))
+
+
+STAMP = "! written by "  # the first line of a resolved.nml
+
+
+def namelist_body(text: str) -> str:
+    """A resolved.nml's text without its leading comment lines (the version stamp): the
+    scene alone, as namelist_text gives it, whichever dasph wrote the file."""
+    lines = text.splitlines(keepends=True)
+    while lines and lines[0].lstrip().startswith("!"):
+        lines.pop(0)
+    return "".join(lines)
 
 
 def schema_markdown() -> str:

@@ -36,6 +36,12 @@ def build_info() -> dict:
     return dict(_BUILD)
 
 
+def build_text() -> str:
+    """The build in words, as the records name it: 'dasph 0.1.0 (git commit <sha>)'."""
+    b = build_info()
+    return f"dasph {b['dasph_version']} (git commit {b['git_commit'] or 'unknown'})"
+
+
 _BUILD = None
 _UMASK = os.umask(0)
 os.umask(_UMASK)

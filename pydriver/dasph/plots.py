@@ -17,15 +17,14 @@ import numpy as np  # noqa: E402
 
 from .analytic import analytic_reference  # noqa: E402
 from .config import bed_end, channel_mouth, pore_diffusivity  # noqa: E402
-from .output import build_info  # noqa: E402
+from .output import build_text  # noqa: E402
 from .peak_fields import FIELDS, peak_field_grids  # noqa: E402
 from .scene import FLUID  # noqa: E402
 
 
 def png_metadata() -> dict:
     """The PNG text chunk naming the dasph version and commit that drew a figure."""
-    b = build_info()
-    return {"Software": f"dasph {b['dasph_version']} (git commit {b['git_commit'] or 'unknown'})"}
+    return {"Software": build_text()}
 
 
 def save_figure(fig, path: Path, dpi=130, tight=True) -> Path:

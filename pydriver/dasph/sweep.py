@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-from .config import SCHEMA, InputError, _suggest, load_scene, read_namelist
+from .config import SCHEMA, InputError, _suggest, load_scene, namelist_body, read_namelist
 from .output import atomic_write_text, build_info, check_writable, write_json
 from .runner import resolved_text  # the text a run's resolved.nml holds: its hash names the run
 from .study import paper_study_figures
@@ -62,7 +62,7 @@ class Run:
     index: int           # 1-based, in expansion order
     values: tuple        # one per varied key, as written in the sweep file
     overrides: tuple     # --set strings: threads, &fixed, then &vary
-    text: str            # the resolved namelist, exactly as run_scene writes it
+    text: str            # the resolved namelist, as run_scene writes it below its version line
     hash: str
 
 
@@ -311,7 +311,8 @@ def is_finished(run: Run, out) -> bool:
     folder = run_folder(out, run.hash)
     try:
         summary = json.loads((folder / "summary.json").read_text())
-        return summary.get("status") == "finished" and (folder / "resolved.nml").read_text() == run.text
+        return (summary.get("status") == "finished"
+                and namelist_body((folder / "resolved.nml").read_text()) == run.text)
     except (OSError, ValueError):
         return False
 
@@ -735,7 +736,7 @@ def run_ensemble(sc, out, n: int, jobs: int | None = None, progress: bool = True
     spacings (ensemble_spacings) as a sweep in out (ensemble_base.nml: the resolved scene,
     ensemble.nml: the sweep file; rerunning resumes it), then the report with the mean,
     standard deviation and range of every headline number.  Returns the exit status."""
-    from .config import namelist_text
+    from .config import write_namelist
     from .output import holds_run
     if n < 2:
         raise InputError("--ensemble", None, None, f"needs at least 2 runs, got {n}")
@@ -746,7 +747,7 @@ def run_ensemble(sc, out, n: int, jobs: int | None = None, progress: bool = True
     if holds_run(out) and not (out / "sweep.json").is_file():
         raise InputError(out, None, None, "holds a single run; give the ensemble another folder with --out")
     check_writable(out)
-    atomic_write_text(out / "ensemble_base.nml", namelist_text(sc))
+    write_namelist(sc, out / "ensemble_base.nml")
     values = ", ".join(repr(round(x, 12)) for x in ensemble_spacings(sc.release.spacing, n))
     atomic_write_text(out / "ensemble.nml", f"! {n} discretisations of {sc.path} (dasph run --ensemble {n})\n"
                       f"&sweep\n  base = 'ensemble_base.nml'\n  name = '{Path(sc.path).stem}_ensemble'\n"
