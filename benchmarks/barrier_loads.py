@@ -48,7 +48,7 @@ PAPER = (0.003133, 13)   # spacing along s in the head box (1500 particles), sli
 LEVELS = {"paper": (PAPER[0], 0.1538),                  # the shipped scene: 1500 x 13 = 19,500
           "2x": (PAPER[0] / math.sqrt(2), WIDTH / 18),     # 2121 x 18 = 38,178 in 3-D (1.96x)
           "4x": (PAPER[0] / 2, WIDTH / 26)}                # 3000 x 26 = 78,000 (4.0x)
-COMMON = []  # the scene as shipped (free_field_form = 'both'), so that `make run`'s output is the paper level
+COMMON = ["numerics.threads=1"]  # the scene as shipped (free_field_form = 'both'), one thread per run: two runs share the 2 cores (results are bit-identical across thread counts)
 
 
 def run(name: str, spacing: float, spacing_y: float) -> dict:

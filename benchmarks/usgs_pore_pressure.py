@@ -34,7 +34,7 @@ CASES = {
     "evolving": ("usgs_dynamic_pore.nml", []),
     "effective": ("usgs_dynamic_pore.nml", ["material.effective_stress=.true."]),
 }
-COMMON = ["monitor.animation=.false."]
+COMMON = ["monitor.animation=.false.", "numerics.threads=1"]  # one thread per run: the cases can share the cores
 
 
 def front_stop_time(monitor_csv: Path, tol=0.01) -> float | None:

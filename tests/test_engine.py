@@ -115,3 +115,18 @@ def test_position_update_energy_growth_on_an_oscillator(integrator):
         assert energy / e0 == pytest.approx((1 + (omega * dt) ** 2 / 2) ** steps, rel=0.02)
     else:
         assert abs(energy / e0 - 1) < omega * dt
+
+
+def test_threads_zero_honours_omp_num_threads(monkeypatch):
+    """`numerics threads = 0` takes the user's OMP_NUM_THREADS (several runs sharing a machine
+    must not each start a thread per core), and all cores of the process when it is unset."""
+    import os
+    try:
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        engine.set_threads(0)
+        assert engine.max_threads() == 1
+        monkeypatch.delenv("OMP_NUM_THREADS")
+        engine.set_threads(0)
+        assert engine.max_threads() == len(os.sched_getaffinity(0))
+    finally:
+        engine.set_threads(0)

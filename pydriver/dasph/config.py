@@ -192,7 +192,7 @@ SCHEMA: dict[str, list[Key]] = {
            "(Newton to 1e-10; see docs/physics.md)", choices=("global", "particle")),
         _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
            choices=("poly6", "gaussian")),
-        _k("threads", "int", 0, "-", "OpenMP threads; 0 = all available", minimum=0),
+        _k("threads", "int", 0, "-", "OpenMP threads; 0 = OMP_NUM_THREADS if set, else all available cores", minimum=0),
     ],
     "output": [
         _k("times", "floats", NONE, "s", "snapshot times (t = 0 and t_end are always written)", minimum=0.0),

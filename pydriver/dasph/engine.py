@@ -26,11 +26,21 @@ def require(*arrays: np.ndarray) -> None:
 
 
 def set_threads(nthreads: int) -> None:
-    """Number of OpenMP threads used by the core; 0 means all available cores."""
+    """Number of OpenMP threads used by the core; 0 means OMP_NUM_THREADS if it is set (the
+    user's limit, e.g. when several runs share a machine), else all available cores."""
     if nthreads <= 0:
-        import os
-        nthreads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        nthreads = default_threads()
     _core.set_threads(int(nthreads))
+
+
+def default_threads() -> int:
+    """What `numerics threads = 0` means: OMP_NUM_THREADS (its first entry) when set to a
+    positive integer, else the cores this process may run on."""
+    import os
+    env = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def max_threads() -> int:
