@@ -3,7 +3,8 @@ the spread of an ensemble, for docs/validation.md ("Barrier loads").
 
 Every run is the scene's own (spreading quasi-3-D run, the confined quasi-3-D free field and
 the quasi-2-D free field, &monitor free_field_form = 'both'), without plots:
-- convergence: the paper's particle counts (1500 in the channel phase, 13 slices across the
+- convergence: half the paper's counts (752 / 10 slices: the parametric study's level), the
+  paper's particle counts (1500 in the channel phase, 13 slices across the
   2 m channel: 19,500 after the hand-over), 2x and 4x in the 3-D phase (the spacing along s
   and across both divided by sqrt(2) and 2): the design line loads at 0-10 m past the mouth;
   the two finest must differ by less than 10 % wherever the load exceeds 10 % of its peak;
@@ -45,7 +46,8 @@ HEADING = "## Barrier loads"
 DISTANCES = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 WIDTH = 2.0
 PAPER = (0.003133, 13)   # spacing along s in the head box (1500 particles), slices across the channel
-LEVELS = {"paper": (PAPER[0], 0.1538),                  # the shipped scene: 1500 x 13 = 19,500
+LEVELS = {"half": (0.00625, 0.2),                       # 752 x 10 = 7520: the parametric study's level
+          "paper": (PAPER[0], 0.1538),                  # the shipped scene: 1500 x 13 = 19,500
           "2x": (PAPER[0] / math.sqrt(2), WIDTH / 18),     # 2121 x 18 = 38,178 in 3-D (1.96x)
           "4x": (PAPER[0] / 2, WIDTH / 26)}                # 3000 x 26 = 78,000 (4.0x)
 COMMON = ["numerics.threads=1"]  # the scene as shipped (free_field_form = 'both'), one thread per run: two runs share the 2 cores (results are bit-identical across thread counts)
@@ -299,7 +301,7 @@ def write_doc(res: dict):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--part", choices=("convergence", "ensemble", "lab", "all"), default="all")
-    ap.add_argument("--levels", type=int, default=3, help="resolutions from the paper's up (1-3)")
+    ap.add_argument("--levels", type=int, default=len(LEVELS), help=f"resolutions from the coarsest up (1-{len(LEVELS)})")
     ap.add_argument("--members", type=int, default=11, help="ensemble size (odd: the default is the middle)")
     ap.add_argument("--docs-only", action="store_true", help="rewrite docs from the results file")
     a = ap.parse_args(argv)
