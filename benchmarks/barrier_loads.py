@@ -63,7 +63,7 @@ def run(name: str, spacing: float, spacing_y: float) -> dict:
         args += ["--set", s]
     if summary.exists():
         old = json.loads(summary.read_text())
-        same = (out / "resolved.nml").exists() and _resolved(sets) == (out / "resolved.nml").read_text()
+        same = (out / "resolved.nml").exists() and _resolved(sets) == namelist_body((out / "resolved.nml").read_text())
         if old.get("status") == "finished" and "impact_force_ratio" in old and same:
             return _collect(out, name, spacing, spacing_y)
     if out.exists() and "--overwrite" in _run_help():
@@ -75,6 +75,11 @@ def run(name: str, spacing: float, spacing_y: float) -> dict:
 
 def _run_help() -> str:
     return subprocess.run([sys.executable, "-m", "dasph", "run", "--help"], capture_output=True, text=True).stdout
+
+
+def namelist_body(text: str) -> str:
+    from dasph.config import namelist_body as body  # the scene without its version stamp
+    return body(text)
 
 
 def _resolved(sets) -> str:
