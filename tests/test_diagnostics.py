@@ -118,3 +118,21 @@ def test_lateral_forces_are_the_accelerations_the_solver_applied(turbulence):
     w_new = 2 * w / (1 + np.sqrt(1 + 4 * dt * c * w))
     np.testing.assert_allclose(ay_t[moving], -(w - w_new) / dt * (v0 / speed)[moving], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(ay_t[moving], -c * w ** 2 * (v0 / speed)[moving], rtol=0.1, atol=1e-9)
+
+
+def test_energy_regrowth_flags_a_stopped_mass_that_surges_and_nothing_else():
+    t = np.linspace(0.0, 20.0, 401)
+    ke = 1e6 * np.exp(-0.5 * (t - 5.0) ** 2)              # a flow that peaks at 5 s and stops
+    speed = np.sqrt(ke / 1e4)
+    assert dg.energy_regrowth(t, ke, speed) is None        # decays to rest: no surge
+    # the same flow that surges at 14 s: 1 % of the peak grows to 20 % after it had nearly stopped
+    surged = ke + 2e5 * np.exp(-((t - 14.0) / 0.3) ** 2) + 1e4
+    r = dg.energy_regrowth(t, surged, speed)
+    assert r is not None and r["t_high"] == pytest.approx(14.0, abs=0.05)
+    low = np.argmin(np.where((t > 5.0) & (t < 14.0), surged, np.inf))
+    assert r["kinetic_low"] == pytest.approx(surged[low], rel=1e-12) and r["t_low"] == pytest.approx(t[low])
+    assert r["growth"] == pytest.approx(surged.max(where=t > 10, initial=0) / surged[low], rel=1e-9)
+    # a rise below the factor, or before the mass has slowed to rest_fraction of its peak, is no surge
+    small = ke + 1.5e4 * np.exp(-((t - 14.0) / 0.3) ** 2) + 1e4
+    assert dg.energy_regrowth(t, small, speed) is None     # 1e4 -> 2.5e4: 2.5-fold, below 3
+    assert dg.energy_regrowth(t, surged, speed, rest_fraction=1e-3) is None  # never below 0.1 % of the peak

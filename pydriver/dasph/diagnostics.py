@@ -76,6 +76,33 @@ def design_load(t, values, window, t0=0.0) -> tuple[float, float]:
     return float(m[k]), float(np.asarray(t)[k])
 
 
+def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.05, factor=3.0) -> dict | None:
+    """A surge of a mass that had nearly stopped: after the kinetic energy has fallen below
+    rest_fraction of its peak, the largest later rise over the lowest value before it.  With
+    no new release nothing supplies energy to a stopping deposit on a gentle slope, so a rise by
+    more than `factor` is a numerical surge (a bore through a stopped deposit without shock
+    capturing lets particles interpenetrate; docs/validation.md, "Late surges").  Returns
+    {t_low, kinetic_low, t_high, kinetic_high, growth, max_speed} when the rise exceeds factor,
+    else None."""
+    t, ke, vmax = (np.asarray(a, float) for a in (t, kinetic, max_speed))
+    if len(ke) < 3 or not np.isfinite(ke).all() or ke.max() <= 0.0:
+        return None
+    ip = int(np.argmax(ke))
+    low = np.nonzero((np.arange(len(ke)) > ip) & (ke < rest_fraction * ke[ip]))[0]
+    if not len(low):
+        return None
+    tail = ke[low[0]:]
+    running_low = np.minimum.accumulate(tail)
+    growth = tail / np.maximum(running_low, 1e-300)
+    j = int(np.argmax(growth))
+    if growth[j] <= factor:
+        return None
+    i_low = low[0] + int(np.argmin(tail[:j + 1]))
+    i_high = low[0] + j
+    return {"t_low": float(t[i_low]), "kinetic_low": float(ke[i_low]), "t_high": float(t[i_high]),
+            "kinetic_high": float(ke[i_high]), "growth": float(growth[j]), "max_speed": float(vmax[i_high])}
+
+
 def spreading_angle(s, y, mouth, half_width, cutoff) -> float:
     """Largest lateral angle (deg) of the particles more than `cutoff` downstream of the
     mouth, measured from the edge of the channel mouth on each side: atan((|y| - w/2)/(s - mouth)).

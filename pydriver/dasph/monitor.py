@@ -244,6 +244,12 @@ class Monitor:
         return {"Fr_front": float(fr[0]), "Fr_mean": float(fr.mean()), "Fr_max": float(fr.max()),
                 "Fr_region_entry_s": rows[0]["t"]}
 
+    def energy_regrowth(self) -> dict | None:
+        """dg.energy_regrowth over the recorded rows (a numerical surge of a stopping mass)."""
+        rows = [r for r in self.rows if "kinetic_energy" in r]
+        return dg.energy_regrowth([r["t"] for r in rows], [r["kinetic_energy"] for r in rows],
+                                  [r["max_speed"] for r in rows])
+
     def basin_summary(self) -> dict:
         """How far the flow spread across the slope, and whether it reached the edge of the
         unconfined basin (|y| >= basin_width / 2): reported, the particles are kept."""

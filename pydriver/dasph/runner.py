@@ -533,6 +533,15 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
     summary["came_to_rest"] = bool(run.came_to_rest and status == "finished")
     summary.update(monitor.froude_summary())
     summary.update(monitor.basin_summary())
+    surge = monitor.energy_regrowth()
+    if surge is not None:
+        summary["energy_regrowth"] = surge
+        note = (f"the kinetic energy grew {surge['growth']:.0f}-fold after the flow had nearly stopped (from "
+                f"{surge['kinetic_low']:.3g} J at t = {surge['t_low']:.3g} s to {surge['kinetic_high']:.3g} J at "
+                f"{surge['t_high']:.3g} s, fastest particle {surge['max_speed']:.3g} m/s): a numerical surge, so loads "
+                f"and positions after {surge['t_low']:.3g} s may not be physical (docs/validation.md, \"Late surges\")")
+        summary.setdefault("warnings", []).append(note)
+        log(f"dasph: warning: {note}")
     if monitor.smoothing_warning:
         summary.setdefault("warnings", []).append(monitor.smoothing_warning)
         log(f"dasph: warning: {monitor.smoothing_warning}")
