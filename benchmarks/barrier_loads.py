@@ -88,21 +88,39 @@ def _resolved(sets) -> str:
     return resolved_text(load_scene(SCENE, sets))
 
 
+RUNS = {"F3d": "", "Ffree": "free_field", "Ffree_2d": "free_field_2d"}  # each load and the folder of its run
+
+
+def _surge(folder: Path) -> dict | None:
+    """The run's late surge (dasph.diagnostics.energy_regrowth over its monitor.csv), if any."""
+    from dasph.diagnostics import energy_regrowth
+    m = np.genfromtxt(folder / "monitor.csv", delimiter=",", names=True)
+    return energy_regrowth(m["t"], m["kinetic_energy"], m["max_speed"])
+
+
 def _collect(out: Path, name, spacing, spacing_y) -> dict:
     s = json.loads((out / "summary.json").read_text())
     f = {k: json.loads((out / k / "summary.json").read_text()) for k in ("free_field", "free_field_2d")}
+    summaries = {key: (s if not sub else f[sub]) for key, sub in RUNS.items()}
+    surges = {key: _surge(out / sub if sub else out) for key, sub in RUNS.items()}
     rows = []
     for r in s["impact_force_ratio"]:
         if r["distance"] not in DISTANCES:
             continue
-        rows.append({"distance": r["distance"], "F3d": r["F3d"], "Ffree": r["Ffree"], "Ffree_2d": r.get("Ffree_2d"),
-                     "ratio": r["ratio"], "ratio_2d": r.get("ratio_2d"), "q3d_peak": r["q3d_peak"],
-                     "qfree_peak": r["qfree_peak"]})
+        row = {"distance": r["distance"], "F3d": r["F3d"], "Ffree": r["Ffree"], "Ffree_2d": r.get("Ffree_2d"),
+               "ratio": r["ratio"], "ratio_2d": r.get("ratio_2d"), "q3d_peak": r["q3d_peak"],
+               "qfree_peak": r["qfree_peak"]}
+        for key in RUNS:  # whether the design load was reached after the run's late surge began
+            line = next(x for x in summaries[key]["impact_force"] if x["distance"] == r["distance"])
+            row[f"{key}_t"] = line.get("t_of_max")
+            row[f"{key}_surge"] = bool(surges[key] is not None and line.get("t_of_max") is not None
+                                       and line["F_per_width_max"] > 0 and line["t_of_max"] >= surges[key]["t_low"])
+        rows.append(row)
     return {"name": name, "spacing": spacing, "spacing_y": spacing_y, "particles_1d": f["free_field_2d"]["particles"],
             "particles_3d": s["particles"], "mouth_arrival_s": s.get("mouth_arrival_s"),
             "smoothing_length_final": s["smoothing_length_final"],
             "wall_time_s": s["wall_time_s"] + sum(v["wall_time_s"] for v in f.values()),
-            "rows": rows}
+            "surges": surges, "rows": rows}
 
 
 LAB_SPACINGS = (0.007, 0.005, 0.0035)   # 1653, 3200 (shipped) and about 6500 particles
@@ -160,6 +178,18 @@ def _fmt(x, digits=3):
     return f"{x / 1000:.{digits}g}" if abs(x) >= 1 else f"{x:.2g}"
 
 
+def _surged(row: dict, key: str) -> bool:
+    if key == "ratio":
+        return bool(row.get("F3d_surge") or row.get("Ffree_surge"))
+    return bool(row.get(f"{key}_surge"))
+
+
+def _surge_text(sg) -> str:
+    if not sg:
+        return "none"
+    return f"x{sg['growth']:.0f} ({sg['t_low']:.1f} -> {sg['t_high']:.1f} s, {sg['max_speed']:.1f} m/s)"
+
+
 def markdown(res: dict) -> str:
     lines = [HEADING, "",
              "Written by `benchmarks/barrier_loads.py` (rerun it to re-measure; numbers from "
@@ -181,9 +211,18 @@ def markdown(res: dict) -> str:
                 vals = [r[key] for r in lv["rows"]]
                 cells = [f"{v:.3f}" if key == "ratio" and v is not None and np.isfinite(v) else
                          ("-" if key == "ratio" else _fmt(v)) for v in vals]
+                cells = [c + (" *" if _surged(r, key) else "") for c, r in zip(cells, lv["rows"])]
                 lines.append(f"| {label}, {lv['name']} | {lv['particles_1d']} / {lv['particles_3d']} | "
                              f"{lv['smoothing_length_final']:.3f} | {lv['mouth_arrival_s']:.2f} | " +
                              " | ".join(cells) + " |")
+        lines += ["", "\\* the design load was reached after the run's late surge had begun (the kinetic energy of a mass "
+                  "that had nearly stopped grew again, `dasph.diagnostics.energy_regrowth`; \"Late surges\" below); "
+                  "for a ratio, in either run.", "",
+                  "Late surges (kinetic-energy growth after the mass had slowed below 5 % of its peak, from the low "
+                  "to the high, with their times):", "",
+                  "| resolution | spreading | free field, confined | free field, quasi-2-D |", "|---|---|---|---|"]
+        for lv in conv:
+            lines.append(f"| {lv['name']} | " + " | ".join(_surge_text(lv.get("surges", {}).get(k)) for k in RUNS) + " |")
         lines.append("")
         if len(conv) < len(LEVELS):
             missing = ", ".join(list(LEVELS)[len(conv):])
@@ -224,7 +263,8 @@ def markdown(res: dict) -> str:
                   + ", ".join(f"{f:g}" for f in ens["factors"]) +
                   ". Mean, standard deviation, coefficient of variation (criterion: below 15 % where the "
                   "mean exceeds 10 % of its peak) and range:", "",
-                  "| quantity | distance (m) | mean | sd | CV | min - max | holds |", "|---|---|---|---|---|---|---|"]
+                  "| quantity | distance (m) | mean | sd | CV | min - max | members set by a late surge | holds |",
+                  "|---|---|---|---|---|---|---|---|"]
         for key, label in (("F3d", "spreading (kN/m)"), ("Ffree", "free field, confined (kN/m)"),
                            ("Ffree_2d", "free field, quasi-2-D (kN/m)"), ("ratio", "ratio")):
             for s in ens["stats"][key]:
@@ -233,7 +273,9 @@ def markdown(res: dict) -> str:
                 else:
                     m, sd, rng = _fmt(s["mean"]), _fmt(s["sd"]), f"{_fmt(s['min'])} - {_fmt(s['max'])}"
                 cv = f"{s['cv']:.1%}" if np.isfinite(s["cv"]) else "-"
-                lines.append(f"| {label} | {s['distance']:g} | {m} | {sd} | {cv} | {rng} | "
+                k = DISTANCES.index(s["distance"])
+                n_surged = sum(_surged(mb["rows"][k], key) for mb in ens["members"])
+                lines.append(f"| {label} | {s['distance']:g} | {m} | {sd} | {cv} | {rng} | {n_surged} | "
                              f"{'yes' if s['holds'] else 'no'}{'' if s['loaded'] else ' (unloaded)'} |")
         lines.append("")
     if conv or ens:
