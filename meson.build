@@ -44,6 +44,7 @@ physics_sources = files(
   'fortran/basin_edge.f90',
   'fortran/barrier_impact.f90',
   'fortran/grid_sums.f90',
+  'fortran/artificial_viscosity.f90',
 )
 
 fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']

@@ -541,3 +541,20 @@ subroutine min_crossing_time(n, l, u, v, kx, ky, gn, h, tmin)
   real(c_double), intent(out) :: tmin
   tmin = crossing_impl(n, l, u, v, kx, ky, gn, h)
 end subroutine min_crossing_time
+
+subroutine add_artificial_viscosity(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, c, family, dims, hs, nstart, &
+                                    counts, nbr, strip_first, strip_members, alpha, eps, ax, ay)
+  ! Monaghan-type artificial viscosity of the approaching pairs, added to ax, ay of the nt
+  ! targets (artificial_viscosity); the lists as for pair_sums.
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use kernels, only: make_kernel
+  use artificial_viscosity, only: av_impl => add_artificial_viscosity
+  implicit none
+  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
+  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(n), c(n), hs, alpha, eps
+  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
+  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
+  real(c_double), intent(inout) :: ax(nt), ay(nt)
+  call av_impl(nt, nl, n, x, y, u, v, vol, h, c, make_kernel(family, dims, hs), nstart, counts, nbr, nstrip, &
+               strip_first, strip_members, alpha, eps, ax, ay)
+end subroutine add_artificial_viscosity

@@ -52,6 +52,50 @@ def mangeney_velocity(x, t, h0, theta_deg, delta_deg, g=9.81):
     return np.where(xi <= 0.5 * m0 * t - c0, m0 * t, np.where(xi >= 0.5 * m0 * t + 2 * c0, 0.0, u))
 
 
+def stoker_state(h0, h1, g=9.81):
+    """Wet-bed dam break (Stoker 1957): still water h0 at x < 0 and h1 (0 < h1 < h0) at x > 0.
+    Returns (h_m, u_m, S): the depth and velocity between the rarefaction and the bore, and the
+    bore's speed.  The rarefaction keeps the Riemann invariant u + 2 sqrt(g h) = 2 c0, so
+    u_m = 2 (c0 - c_m); mass and momentum across a bore running into still water h1 give
+    S = sqrt(g h_m (h_m + h1) / (2 h1)) and u_m = S (1 - h1 / h_m).  Their difference is
+    solved for h_m in (h1, h0) by Brent's method."""
+    from scipy.optimize import brentq
+    if not 0.0 < h1 < h0:
+        raise ValueError(f"Stoker's dam break needs 0 < h1 < h0, got h0 = {h0}, h1 = {h1}")
+    c0 = math.sqrt(g * h0)
+
+    def bore_speed(hm):
+        return math.sqrt(g * hm * (hm + h1) / (2.0 * h1))
+
+    def mismatch(hm):
+        return 2.0 * (c0 - math.sqrt(g * hm)) - bore_speed(hm) * (1.0 - h1 / hm)
+
+    hm = brentq(mismatch, h1, h0, xtol=1e-15, rtol=1e-15)
+    return hm, bore_speed(hm) * (1.0 - h1 / hm), bore_speed(hm)
+
+
+def stoker_depth(x, t, h0, h1, g=9.81):
+    """Depth of Stoker's wet-bed dam break at time t (dam at x = 0 at t = 0; m): h0 for
+    x <= -c0 t, the rarefaction (2 c0 - x/t)^2 / (9 g) up to x = (u_m - c_m) t, h_m up to the
+    bore at x = S t, h1 beyond."""
+    x = np.asarray(x, float)
+    if t <= 0:
+        return np.where(x < 0, h0, h1)
+    hm, um, S = stoker_state(h0, h1, g)
+    c0, cm = math.sqrt(g * h0), math.sqrt(g * hm)
+    xi = x / t
+    fan = (2 * c0 - xi) ** 2 / (9 * g)
+    return np.where(xi <= -c0, h0, np.where(xi <= um - cm, fan, np.where(xi <= S, hm, h1)))
+
+
+def stoker_velocity(x, t, h0, h1, g=9.81):
+    x = np.asarray(x, float)
+    hm, um, S = stoker_state(h0, h1, g)
+    c0, cm = math.sqrt(g * h0), math.sqrt(g * hm)
+    xi = x / t
+    return np.where(xi <= -c0, 0.0, np.where(xi <= um - cm, 2.0 / 3.0 * (c0 + xi), np.where(xi <= S, um, 0.0)))
+
+
 class DamBreak:
     """One analytic reference: depth(x, t) and the wave region at time t."""
 

@@ -193,6 +193,10 @@ SCHEMA: dict[str, list[Key]] = {
         _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
            choices=("poly6", "gaussian")),
         _k("threads", "int", 0, "-", "OpenMP threads; 0 = OMP_NUM_THREADS if set, else all available cores", minimum=0),
+        _k("artificial_viscosity", "float", NONE, "-",
+           "alpha of a Monaghan-type artificial viscosity between approaching particles (shock capturing: bores, "
+           "a flow running into its own deposit); absent or 0 = none, the paper's method (nothing is computed; "
+           "absent keeps resolved.nml as before, so sweep hashes hold); see docs/physics.md", minimum=0.0),
     ],
     "output": [
         _k("times", "floats", NONE, "s", "snapshot times (t = 0 and t_end are always written)", minimum=0.0),
@@ -577,6 +581,7 @@ _W0 = {("poly6", 1): 35.0 / 32.0, ("poly6", 2): 4.0 / math.pi,
        ("gaussian", 1): 2.0 / (math.sqrt(math.pi) * math.erf(3.0)),
        ("gaussian", 2): 4.0 / (math.pi * (1.0 - math.exp(-9.0)))}
 SELF_SHARE_MAX = 1.0 / 3.0
+AV_ALPHA_HIGH = 2.0  # &numerics artificial_viscosity above this draws a warning
 PEAK_CELLS_MAX = 2.0e7  # cells of a peak-field grid (three float64 grids of this size take 480 MB)
 
 
@@ -688,6 +693,15 @@ def validate(sc: Scene) -> Scene:
                       "coefficient builds up (measured: the USGS head box after the gate opens piles up against "
                       "its back wall, 8.9 m deep with upslope speeds of 20 m/s; docs/accuracy_cost.md)",
                       stacklevel=2)
+    alpha = artificial_viscosity(sc)
+    if alpha > 0.0 and nm.smoothing == "particle":
+        raise InputError(p, "numerics", "artificial_viscosity",
+                         "is implemented for smoothing = 'global' only (one smoothing length), got smoothing = "
+                         "'particle'")
+    if alpha > AV_ALPHA_HIGH:
+        warnings.warn(f"{p}: &numerics artificial_viscosity: {alpha:g} is above "
+                      f"{AV_ALPHA_HIGH:g}; Monaghan's values are 0.5-1, larger ones smear fronts and bores over "
+                      "several smoothing lengths", stacklevel=2)
     if nm.cfl > 0.2:
         why = ("the central update then adds energy (measured: a frictionless collapse gains 2-5 % at cfl "
                "0.2-0.5, 0.3 % at 0.1)" if nm.integrator == "central" else
@@ -909,6 +923,12 @@ def pore_diffusivity(material) -> float:
     if m.diffusivity is not None:
         return m.diffusivity
     return m.permeability / (m.fluid_viscosity * m.compressibility)
+
+
+def artificial_viscosity(sc: Scene) -> float:
+    """alpha of &numerics artificial_viscosity (0 when absent: no artificial viscosity)."""
+    alpha = sc.numerics.artificial_viscosity
+    return 0.0 if alpha is None else float(alpha)
 
 
 def phi_eff(phi_bed: float, r_u: float) -> float:

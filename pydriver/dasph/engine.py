@@ -334,6 +334,17 @@ def add_viscous_acceleration(nu, h, lap, ax, ay, nt) -> None:
     _core.add_viscous_acceleration(nu, h[:nt], lap[0][:nt], lap[1][:nt], ax[:nt], ay[:nt], nt=nt)
 
 
+def artificial_viscosity(nb: Neighbours, u, v, vol, h, c, kern: Kernel, alpha: float, eps: float, ax, ay,
+                         nt) -> None:
+    """Adds the Monaghan-type artificial viscosity of the approaching pairs of the lists in nb
+    to ax[:nt], ay[:nt] (artificial_viscosity::add_artificial_viscosity); u, v, vol, h (depth)
+    and c (wave speed) of every particle of the lists."""
+    require(h, c)
+    _core.add_artificial_viscosity(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h, c=c, alpha=alpha, eps=eps, ax=ax[:nt],
+                                   ay=ay[:nt], hs=kern.hs, family=kern.family, dims=kern.dims,
+                                   **{k: a for k, a in _lists(nb, nt).items() if k != "nt"}, nt=nt)
+
+
 LENGTH_TOLERANCE = 1e-10  # |G(l) - B^D V| <= tol B^D V: l consistent with its depth to 1e-10 / D
 LENGTH_ITERATIONS = 50    # Newton iterations at most (from last step's l: 2-4)
 

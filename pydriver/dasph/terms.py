@@ -241,6 +241,70 @@ class Viscosity(Term):
         return 0.125 * sim.min_length() ** 2 / self.nu
 
 
+class ArtificialViscosity(Term):
+    """Monaghan-type artificial viscosity (&numerics artificial_viscosity = alpha > 0;
+    fortran/artificial_viscosity.f90): a viscous pressure Pi_ij = -alpha cbar mu_ij / hbar
+    between approaching particles, in the bracket of the symmetric pressure term, so that a
+    bore (a flow running into its own deposit) has a dissipative width of a few smoothing
+    lengths instead of particles passing through each other.  c = sqrt(k g_n h) with
+    k = max(k_x, k_y, 1) as in the time step; ghosts (at rest) have k = 1 and g cos(theta) of
+    their place, periodic copies their source's depth and wave speed.  Composed only when
+    alpha > 0: without it nothing here exists."""
+    name = "artificial_viscosity"
+    hooks = ("drive",)
+    eps = 0.01  # mu_ij = l v.r / (r^2 + eps l^2): keeps mu finite as r -> 0 (Monaghan 1992)
+
+    def __init__(self, sc: Scene, bed):
+        from .config import artificial_viscosity
+        self.alpha = artificial_viscosity(sc)
+        self.g = sc.scene.g
+        self.bed = bed
+
+    def setup(self, sim):
+        p = sim.p
+        nf, n = p.n_fluid, p.n
+        # ghosts never move: the bed-normal gravity at their places once per particle set
+        self.gn_ghost = np.zeros(n - nf)
+        if n > nf:
+            b = self.bed
+            sin_t, cos_t = np.zeros(n - nf), np.zeros(n - nf)
+            engine._core.bed_slope(np.ascontiguousarray(p.x[nf:]), b.tab_s0, b.tab_ds, b.theta_tab, sin_t, cos_t,
+                                   n=n - nf)
+            self.gn_ghost = self.g * cos_t
+        self.h_all, self.c_all = np.zeros(0), np.zeros(0)
+
+    def fluid_wave_speed(self, sim) -> np.ndarray:
+        """c = sqrt(k g_n h) of the fluid particles, k = max(k_x, k_y, 1) (m/s)."""
+        p, nf = sim.p, sim.p.n_fluid
+        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
+        return np.sqrt(np.maximum(k * sim.gn * p.h[:nf], 0.0))
+
+    def drive(self, sim, dt):
+        p = sim.p
+        nf, n, m = p.n_fluid, p.n, sim.n_all
+        if len(self.h_all) < m:
+            self.h_all, self.c_all = np.zeros(int(1.5 * m) + 16), np.zeros(int(1.5 * m) + 16)
+        h, c = self.h_all[:m], self.c_all[:m]
+        h[:n] = p.h[:n]
+        c[:nf] = self.fluid_wave_speed(sim)
+        c[nf:n] = np.sqrt(np.maximum(self.gn_ghost * p.h[nf:n], 0.0))
+        for t in sim._hooks["copies"]:  # periodic copies: their source's depth and wave speed
+            src = np.abs(t.src[: m - n]) - 1
+            h[n:m] = h[src]
+            c[n:m] = c[src]
+        engine.artificial_viscosity(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
+                                    sim.all_particles("vol"), h, c, sim.kernel, self.alpha, self.eps, sim.ax, sim.ay,
+                                    nf)
+
+    def dt_limit(self, sim):
+        """The viscous limit 0.125 l^2 / nu with the artificial viscosity's
+        nu = alpha c l / 2 (its continuum limit in 1-D, docs/physics.md; smaller in 2-D):
+        0.25 l / (alpha c_max); at cfl = 0.1 it binds only above alpha = 2.5."""
+        c = self.fluid_wave_speed(sim)
+        c_max = float(c.max()) if len(c) else 0.0
+        return math.inf if c_max <= 0.0 else 0.25 * sim.min_length() / (self.alpha * c_max)
+
+
 class Curvature(Term):
     """Centripetal part U_s^2 kappa of sigma_z on curved beds."""
     name = "curvature"
@@ -528,6 +592,8 @@ def assemble_terms(sc: Scene, bed, dims: int) -> list[Term]:
         terms.append(EvolvingEarthPressure(sc, bed) if evolving else EarthPressure(sc, bed))
     if m.rheology == "viscous":
         terms.append(Viscosity(sc))
+    if (sc.numerics.artificial_viscosity or 0.0) > 0.0:  # absent or 0: the paper's method, nothing computed
+        terms.append(ArtificialViscosity(sc, bed))
     if m.rheology == "voellmy":
         terms.append(PorePressureFriction(sc, bed) if evolving else BasalFriction(sc, bed))
     if evolving:
