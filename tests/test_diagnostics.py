@@ -136,3 +136,49 @@ def test_energy_regrowth_flags_a_stopped_mass_that_surges_and_nothing_else():
     small = ke + 1.5e4 * np.exp(-((t - 14.0) / 0.3) ** 2) + 1e4
     assert dg.energy_regrowth(t, small, speed) is None     # 1e4 -> 2.5e4: 2.5-fold, below 3
     assert dg.energy_regrowth(t, surged, speed, rest_fraction=1e-3) is None  # never below 0.1 % of the peak
+
+
+def _poly6_2d(r, l):
+    """The 2-D poly6 depth kernel, written out: 4 (l^2 - r^2)^3 / (pi l^8) inside r < l."""
+    return np.where(r < l, 4.0 * np.clip(l * l - r * r, 0.0, None) ** 3 / (math.pi * l ** 8), 0.0)
+
+
+@pytest.mark.parametrize("own_lengths", [False, True])
+def test_deposit_depth_stays_between_the_channel_walls_and_keeps_the_volume(rng, own_lengths):
+    """A channel 3 m wide with walls up to s = 10 m (periodic sides), particles in it within a
+    support of its walls and more beside the mouth whose kernels reach behind the walls:
+    no depth behind the walls, the volume of the plain kernel sum kept to rounding, and against brute force the depth
+    in the channel is the periodic-image sum and the basin's the kernel sum with each
+    particle beside the mouth weighted by the share of its kernel in front of the walls;
+    with one global smoothing length and with each particle's own."""
+    from dasph import engine
+    w, s_wall, gs = 3.0, 10.0, 0.1
+    n_in, n_out = 300, 60
+    s = np.concatenate([rng.uniform(6.0, s_wall, n_in), rng.uniform(s_wall, s_wall + 1.0, n_out)])
+    y = np.concatenate([rng.uniform(-0.5 * w, 0.5 * w, n_in),
+                        rng.choice([-1, 1], n_out) * rng.uniform(0.5 * w, 0.5 * w + 2.0, n_out)])
+    vol = rng.uniform(0.01, 0.02, len(s))
+    lengths = rng.uniform(0.6, 0.9, len(s)) if own_lengths else np.full(len(s), 0.9)
+    kernel = engine.Kernel("poly6", 2, 0.9, lengths if own_lengths else None)
+    S, Y = np.meshgrid(np.arange(4.0, 13.0, gs), (np.arange(-50, 50) + 0.5) * gs)
+    H = dg.walled_depth(S, Y, s, y, vol, kernel, s_wall, w)
+    behind = (S < s_wall) & (np.abs(Y) > 0.5 * w)
+    assert H[behind].max() == 0.0
+    plain = engine.depth_at_points(S.ravel(), Y.ravel(), s, y, vol, kernel).reshape(S.shape)
+    # the volume the plain kernel sum holds on this grid (the volume to its quadrature), to rounding
+    assert H.sum() == pytest.approx(plain.sum(), rel=1e-12)
+    assert H.sum() * gs * gs == pytest.approx(vol.sum(), rel=1e-4)
+    # brute force, particle by particle on every node
+    ref = np.zeros_like(S)
+    for j, l in enumerate(lengths):
+        if j < n_in:  # in the channel: the particle and its images across the walls
+            ref += vol[j] * np.where(~behind, _poly6_2d(np.hypot(S - s[j], Y - y[j]), l), 0.0)
+            for m in (-1, 1):  # the images act in the channel only (no walls past s_wall)
+                k = _poly6_2d(np.hypot(S - s[j], Y - (y[j] + m * w)), l)
+                ref += vol[j] * np.where((S < s_wall) & ~behind, k, 0.0)
+        else:
+            k = _poly6_2d(np.hypot(S - s[j], Y - y[j]), l)
+            ref += vol[j] * np.where(~behind, k, 0.0) * k.sum() / k[~behind].sum()
+    np.testing.assert_allclose(H, ref, rtol=1e-9, atol=1e-12 * ref.max())
+    # the plain kernel sum, which this replaces, puts depth behind the walls
+    assert plain[behind].max() > 0.1 * plain.max()

@@ -196,11 +196,15 @@ def deposit_summary(S, Y, H, mouth, half_width, threshold=0.02, cell_area=None) 
 def deposit_grid(sc, s, y, vol, hs, t=None, lengths=None):
     """(S, Y, H, summary) of the flow's depth on the scene's deposit grid (&monitor
     grid_spacing), from fluid positions, volumes and the smoothing length (with per-particle
-    lengths, each particle's kernel: the grid's volume is then the flow's too); None without a
-    channel mouth.  The grid covers every particle's kernel (at least the basin's width),
-    so that its volume is the flow's: summary['volume'] against the released volume tells
-    whether the grid lost any."""
+    lengths, each particle's kernel); None without a channel mouth.  The grid covers every
+    particle's kernel (at least the basin's width), and its nodes sit half a spacing off
+    y = 0, so that channel walls at a whole number of spacings fall between nodes.  Where the
+    channel has walls (periodic sides, for s < periodic_end) the depth behind them is zero and
+    the volume a kernel would put there stays in front of them (walled_depth): the grid's
+    volume is the flow's, and summary['volume'] against the released volume tells whether
+    the grid lost any."""
     from . import engine
+    from .terms import periodic_end
     top = sc.topography
     mouth = channel_mouth(top)
     if mouth is None:
@@ -210,14 +214,74 @@ def deposit_grid(sc, s, y, vol, hs, t=None, lengths=None):
     reach = (kernel.support if lengths is None else kernel.support_factor * float(np.max(lengths))) + gs
     s0, s1 = float(np.min(s)) - reach, float(np.max(s)) + reach
     half = max(0.5 * top.basin_width, float(np.max(np.abs(y))) + reach)
-    S, Y = np.meshgrid(np.arange(s0, s1 + gs, gs), np.arange(-half, half + gs, gs))
-    H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
-                               np.ascontiguousarray(vol), kernel).reshape(S.shape)
+    ny = math.ceil(half / gs)
+    S, Y = np.meshgrid(np.arange(s0, s1 + gs, gs), (np.arange(-ny, ny) + 0.5) * gs)
+    if sc.boundaries.periodic_sides:
+        H = walled_depth(S, Y, s, y, vol, kernel, periodic_end(sc), top.channel_width)
+    else:
+        H = engine.depth_at_points(S.ravel(), Y.ravel(), np.ascontiguousarray(s), np.ascontiguousarray(y),
+                                   np.ascontiguousarray(vol), kernel).reshape(S.shape)
     info = deposit_summary(S, Y, H, mouth, 0.5 * top.channel_width, sc.monitor.contour_interval)
     info["grid_spacing"] = gs
     if t is not None:
         info["t"] = t
     return S, Y, H, info
+
+
+def walled_depth(S, Y, s, y, vol, kernel, s_wall, width):
+    """Kernel-sum depth on the grid nodes (S, Y) of a flow in a channel |y| <= width/2 whose
+    side walls stand for s < s_wall (periodic sides in the solver), with no bed behind them:
+    zero there, and in front of them no volume lost.  A particle in the channel also acts
+    through its images at y -+ width (further ones for a support above the width), as in
+    the solver's sums (terms.PeriodicSides): an image puts in front of one wall exactly the
+    part of the kernel behind the other.  A particle outside the channel whose kernel
+    reaches behind a wall (beside the mouth) keeps its volume on the grid: its volume is
+    divided by the share of its kernel's grid sum in front of the walls."""
+    from . import engine
+    s, y, vol = (np.asarray(a, float) for a in (s, y, vol))
+    sp, yp = S.ravel(), Y.ravel()
+    half = 0.5 * width
+    behind = (sp < s_wall) & (np.abs(yp) > half)
+    lengths = None if kernel.lengths is None else np.asarray(kernel.lengths, float)
+    r = np.broadcast_to(kernel.support_factor * (kernel.hs if lengths is None else lengths), s.shape)
+    inside = (s < s_wall) & (np.abs(y) <= half)
+    weight = np.ones(len(s))
+    ds, dy = float(S[0, 1] - S[0, 0]), float(Y[1, 0] - Y[0, 0])
+    for j in np.flatnonzero(~inside & (s - r < s_wall) & (np.abs(y) + r > half)):  # few: beside the mouth
+        near = (np.abs(sp - s[j]) <= r[j] + ds) & (np.abs(yp - y[j]) <= r[j] + dy)
+        w = engine.depth_at_points(sp[near], yp[near], s[j:j + 1], y[j:j + 1], np.ones(1),
+                                   _kernel_of(kernel, lengths, [j]))
+        front = w[~behind[near]].sum()
+        if front > 0:
+            weight[j] = w.sum() / front
+    H = engine.depth_at_points(sp, yp, s, y, vol * weight, kernel)
+    # image m (y - m width) returns the part of the kernel in the m-th width beyond the upper
+    # wall; image -m the part beyond the lower one
+    index, shift = [], []
+    m = 1
+    while True:
+        up = np.flatnonzero(inside & (y + r > half + (m - 1) * width))
+        down = np.flatnonzero(inside & (y - r < -half - (m - 1) * width))
+        if not len(up) and not len(down):
+            break
+        index += [up, down]
+        shift += [np.full(len(up), -m * width), np.full(len(down), m * width)]
+        m += 1
+    if index:
+        k, dyk = np.concatenate(index), np.concatenate(shift)
+        channel = (sp < s_wall) & ~behind
+        H[channel] += engine.depth_at_points(sp[channel], yp[channel], s[k], y[k] + dyk, vol[k],
+                                             _kernel_of(kernel, lengths, k))
+    H[behind] = 0.0
+    return H.reshape(S.shape)
+
+
+def _kernel_of(kernel, lengths, index):
+    """kernel for the particles index of a set (the same kernel with one length for all)."""
+    from . import engine
+    if lengths is None:
+        return kernel
+    return engine.Kernel(kernel.name, kernel.dims, kernel.hs, np.ascontiguousarray(lengths[index]))
 
 
 def simulation_deposit(sim):
