@@ -31,7 +31,8 @@ def quiet(*args):
 
 
 def assert_same_outputs(a: Path, b: Path):
-    """Every file of run a equals run b's: arrays bit for bit, summaries except wall times."""
+    """Every file of run a equals run b's: arrays bit for bit, summaries except wall times
+    (a companion's run.log, with wall times and a resumed run's own lines, only exists)."""
     files = sorted(f.relative_to(a) for f in a.rglob("*") if f.is_file())
     assert files == sorted(f.relative_to(b) for f in b.rglob("*") if f.is_file())
     assert any(f.suffix == ".npz" for f in files)
@@ -47,6 +48,8 @@ def assert_same_outputs(a: Path, b: Path):
             for s in (sa, sb):
                 s.get("peak_fields", {}).pop("sampling_wall_time_s", None)
             assert sa == sb
+        elif f.name == "run.log":
+            continue
         else:
             assert (a / f).read_bytes() == (b / f).read_bytes(), f
 
@@ -86,7 +89,8 @@ def test_resume_through_settling_handover_and_free_field_is_bit_identical(tmp_pa
     """Stopped four times: behind the closed gate, in the quasi-2-D channel phase, just after
     the hand-over and in the free-field companion run; each resume starts from the checkpoint."""
     out = tmp_path / "run"
-    stop = Interrupter([("active terms", 5), ("gate opened", 300), ("hand-over", 20), ("(free field)", 100)])
+    # (the companion logs to its own file: its 100 steps are counted from the main run's end)
+    stop = Interrupter([("active terms", 5), ("gate opened", 300), ("hand-over", 20), ("dasph: finished in", 100)])
     res = run_scene(load_scene(INPUTS / "usgs_flume.nml", USGS), out, progress=False, log=stop.log, stop=stop)
     times = []
     while res.summary["status"] == "interrupted":

@@ -159,9 +159,19 @@ def test_run_writes_the_line_load_series_design_values_ratio_and_volume_flux(tmp
     from dasph.runner import run_scene
     sc = channel_scene(-0.3, 0.3)
     sc = dataclasses.replace(sc, monitor=dataclasses.replace(sc.monitor, free_field_form="both"))
-    res = run_scene(sc, tmp_path, progress=False, log=lambda *a: None)
+    messages = []
+    res = run_scene(sc, tmp_path, progress=False, log=messages.append)
     s = res.summary
     assert {r["distance"] for r in s["impact_force_ratio"]} == {0.0, 1.0}
+    # each companion's per-line loads are in its own log; the main log has its own two and one
+    # line per companion
+    def per_line(lines):
+        return [m for m in lines if " m past the mouth: max line load" in m or "m past the mouth: no load" in m]
+    assert len(per_line(messages)) == 2, messages
+    for folder, name in (("free_field", "confined quasi-3-D free field"), ("free_field_2d", "quasi-2-D free field")):
+        mine = [m for m in messages if m.startswith(f"dasph: {name} (")]
+        assert len(mine) == 1 and mine[0].endswith(f"its log: {tmp_path / folder / 'run.log'}"), messages
+        assert len(per_line((tmp_path / folder / "run.log").read_text().splitlines())) == 2
     assert (tmp_path / "impact_force_ratio.csv").exists() and (tmp_path / "free_field_2d" / "summary.json").exists()
     assert s["free_field_reference"] == "confined quasi-3-D" and len(s["free_field_consistency"]) == 2
     for folder in (tmp_path, tmp_path / "free_field", tmp_path / "free_field_2d"):

@@ -417,7 +417,8 @@ def _run_and_record(sc, sim, run, out, progress, log, resume, stop, resume_dir, 
     plain_log = log
 
     def log(message):  # messages during the run start on a line of their own, below the bar
-        bar.break_line()
+        if not isinstance(plain_log, FileLog):  # (a companion's go to its file: the bar stays)
+            bar.break_line()
         plain_log(message)
     run.log = log
 
@@ -449,9 +450,12 @@ def _run_and_record(sc, sim, run, out, progress, log, resume, stop, resume_dir, 
     free = {}
     for folder, fsc in companions.items():
         fout = out / folder
-        res = run_scene(fsc, fout, progress=progress, log=log,
+        # the companion's messages (its per-line loads among them) go to its own log; this
+        # run's log gets one line per companion, and the load table below compares them
+        res = run_scene(fsc, fout, progress=progress, log=FileLog(fout / RUN_LOG),
                         resume=(fout / CHECKPOINT).is_file() and resume, stop=stop, resume_dir=resume_dir,
-                        verbose=verbose)
+                        verbose=True)
+        log(companion_line(folder, fout, res.summary))
         if res.summary["status"] == "interrupted":
             run.write_checkpoint(wall())  # the main run is complete; a resume goes on with the free fields
             summary.update(status="interrupted", resume=f"dasph run --resume {resume_dir}")
@@ -479,6 +483,38 @@ def _run_and_record(sc, sim, run, out, progress, log, resume, stop, resume_dir, 
         for f in (out / CHECKPOINT, *(out / folder / CHECKPOINT for folder in companions)):
             f.unlink(missing_ok=True)  # the run is complete: nothing to resume
     return RunResult(out, summary, run)
+
+
+RUN_LOG = "run.log"  # a free-field companion's log, in its folder
+COMPANION_NAMES = {"free_field": "confined quasi-3-D free field", "free_field_2d": "quasi-2-D free field"}
+
+
+class FileLog:
+    """A log that appends each message as a line of a file (opened for each message, so a
+    resumed run goes on with the same file and a killed one leaves every line written)."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def __call__(self, message: str) -> None:
+        with open(self.path, "a") as fh:
+            fh.write(message + "\n")
+
+
+def companion_line(folder: str, fout: Path, summary: dict) -> str:
+    """The one line a free-field companion leaves in its main run's log."""
+    what = [f"{summary['status']} in {summary['wall_time_s']:.1f} s, {summary['steps']} steps, "
+            f"{summary['particles']} particles"]
+    if summary.get("came_to_rest"):
+        what.append(f"at rest at t = {summary['t_final']:.1f} s")
+    if summary.get("warnings"):
+        what.append(f"{len(summary['warnings'])} warning(s)")
+    if summary.get("failure"):
+        what.append(summary["failure"])
+    resume = (f"; stopped at t = {summary['t_final']:.6g} s. Resume with: {summary['resume']}"
+              if summary.get("resume") else "")
+    return (f"dasph: {COMPANION_NAMES.get(folder, folder)} ({fout}): {', '.join(what)}; "
+            f"its log: {fout / RUN_LOG}{resume}")
 
 
 def _ratio_text(q) -> str:
