@@ -47,7 +47,10 @@ physics_sources = files(
   'fortran/artificial_viscosity.f90',
 )
 
-fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno']
+# -fno-split-loops: the pair sweep pads each row of candidates to whole vectors with lanes
+# masked by a test on the index; split at that test, the loop fell back to a scalar one
+# for rows shorter than a vector pair (kernel_sums::pair_sums)
+fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno', '-fno-split-loops']
 if get_option('native')
   # The core is built on the machine that runs it (make setup), so its vector units can be used.
   fortran_args += ['-march=native']

@@ -235,8 +235,8 @@ def loop_inspection() -> dict:
     except (OSError, subprocess.CalledProcessError):
         return {"available": False}
     out = {"available": True, "object": str(objs[0].relative_to(ROOT))}
-    # the pair loop of kernel_sums::pair_sums (its other outlined region sets the initial values)
-    bodies = re.findall(r"<__kernel_sums_MOD_pair_sums\._omp_fn\.\d+>:(.*?)(?:\n\n|\Z)", asm, re.S)
+    # the pair loop of kernel_sums::pair_sums: the outlined parallel region of its depth sweep
+    bodies = re.findall(r"<cell_sweep_depth\.\d+\._omp_fn\.\d+>:(.*?)(?:\n\n|\Z)", asm, re.S)
     body = max(bodies, key=lambda b: len(re.findall(r"sqrt", b)), default="")
     out["pair_loop_found"] = bool(body)
     out["pair_loop_calls"] = len(re.findall(r"R_X86_64_PLT32", body))

@@ -77,25 +77,24 @@ subroutine build_strips(cs, support, ncx, ncy, cell_start, nstrip, strip_first, 
   call build_strips_impl(cs, support, ncx, ncy, cell_start, nstrip, strip_first)
 end subroutine build_strips
 
-! The pair sums: nt targets, nl listed particles (owned-pair lists and their strips).
-! with_velocity, with_viscous: 1 to compute those raw sums too (their arrays then have
-! nt entries; with 0 they may have 1 and are not touched).
-subroutine pair_sums(nt, nl, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, family, dims, hs, nstart, counts, &
-                     nbr, strip_first, strip_members, with_velocity, with_viscous, h, dhdx, dhdy, &
-                     gxx, gxy, gyx, gyy, lu, lv)
+! The pair sums straight from the cells (no neighbour list): nt targets among the n binned
+! particles; status -2 when the cells are too small for the support.
+subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, &
+                     cell_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
+                     h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: pair_sums_impl => pair_sums
   implicit none
-  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, nts, ntl, family, dims, with_velocity, with_viscous
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), hs
-  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
-  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
+  integer(c_int), intent(in) :: nt, n, ncell, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
+  real(c_double), intent(in) :: xs(n), ys(n), cs, u(n), v(n), vol(n), hs
+  integer(c_int), intent(in) :: cell_of(n), cell_members(n), place(n), cell_start(ncell), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
-  call pair_sums_impl(nt, nl, n, x, y, u, v, vol, make_kernel(family, dims, hs), nstart, counts, nbr, &
-                      nstrip, strip_first, strip_members, with_velocity /= 0, with_viscous /= 0, nts, ntl, &
-                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv)
+  integer(c_int), intent(out) :: status
+  call pair_sums_impl(nt, n, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, cell_start, u, v, vol, &
+                      make_kernel(family, dims, hs), nstrip, strip_first, with_velocity /= 0, &
+                      with_viscous /= 0, nts, ntl, h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
 end subroutine pair_sums
 
 subroutine velocity_gradient_from_sums(nt, h, gxx, gxy, gyx, gyy)

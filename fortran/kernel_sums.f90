@@ -1,27 +1,32 @@
-!> Kernel sums.  The sums the step needs run in one sweep (pair_sums) over the owned-pair
-!> lists of `binning`
-!> (the particles after i in cell order within the support: nbr(nstart(i) : nstart(i) +
-!> counts(i) - 1)): each pair is evaluated once and added to both particles (W and
-!> lap W are symmetric, grad_j W_ji = -grad_i W_ij), which on one thread takes 0.65 of
-!> the time of evaluating every pair from both sides (benchmarks/bench_symmetry.py).
+!> Kernel sums.  The sums the step needs run in one sweep (pair_sums) straight over the
+!> cells of `binning` (the particles after i in cell order within the support: the owned
+!> half of its searched block): each pair is evaluated once and added to both particles
+!> (W and lap W are symmetric, grad_j W_ji = -grad_i W_ij), which on one thread takes 0.65
+!> of the time of evaluating every pair from both sides (benchmarks/bench_symmetry.py).
 !>
 !> Only the first nt particles (the targets) receive sums; the others (ghosts, periodic
-!> copies) contribute as neighbours only, and pairs of two of them are skipped.  Lists
-!> are visited strip by strip (binning::build_strips), the strips in two colours, even
-!> then odd: strips of one colour touch disjoint particles, and every particle receives
-!> its contributions in an order fixed by the strips alone, so the sums do not depend on
-!> the number of OpenMP threads.
+!> copies) contribute as neighbours only (their own sums are computed and dropped).  The
+!> particles are visited strip by strip (binning::build_strips), the strips in two
+!> colours, even then odd: strips of one colour touch disjoint particles, and every
+!> particle receives its contributions in an order fixed by the strips alone, so the sums
+!> do not depend on the number of OpenMP threads.
 !>
 !> Sums at arbitrary points (depth maps, the ghost walls' mean fluid depth) search the
 !> cells directly (point_weight_sums).
 module kernel_sums
-  use dasph_kinds, only: dp, ip
+  use dasph_kinds, only: dp, ip, lp
   use parallel_thresholds, only: min_pair_targets, min_pair_work, min_pointwise
   use kernels, only: kernel_t, KERNEL_GAUSSIAN
-  use binning, only: stencil_ranges, max_ranges
+  use binning, only: stencil_ranges, max_ranges, cells_per_support
   implicit none
   private
   public :: pair_sums, velocity_gradient_from_sums, add_viscous_acceleration, fluid_mean_depth, depth_at_points
+
+  ! Work arrays of pair_sums in cell order, kept between calls so that a step does not
+  ! allocate (and fault in) fresh pages: positions, volumes and velocities (padded by a
+  ! vector), and the sums.  f2py calls hold the interpreter lock, so no two calls overlap.
+  real(dp), allocatable, save :: xc(:), yc(:), vc(:), uc(:), wc(:), hc(:), gxc(:), gyc(:)
+  real(dp), allocatable, save :: sxxc(:), sxyc(:), syxc(:), syyc(:), luc(:), lvc(:)
 
 contains
 
@@ -39,79 +44,167 @@ contains
   !> A pair's terms for j follow from i's: grad_j W_ji = -grad_i W_ij, so j gets
   !> -V_i grad_i W_ij in the gradient, V_i (U_j - U_i) grad_i W_ij in S (both signs flip)
   !> and -V_i (U_j - U_i) lap W_ij in L.
-  subroutine pair_sums(nt, nl, n, x, y, u, v, vol, kern, nstart, counts, nbr, nstrip, strip_first, &
-                       strip_members, with_velocity, with_viscous, nts, ntl, h, dhdx, dhdy, &
-                       gxx, gxy, gyx, gyy, lu, lv)
-    integer(ip), intent(in) :: nt, nl, n, nstart(nl), counts(nl), nbr(*), nstrip, nts, ntl
-    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
-    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n)
+  !> The sums come straight from the cells, with no neighbour list: every particle t, in
+  !> cell order, takes the candidates after it in the rows of its searched block
+  !> (binning::stencil_ranges, the owned half), each pair once, added to both.  Copies of
+  !> the positions, volumes and velocities in cell order make each row a contiguous
+  !> range, so the candidate loop runs as SIMD lanes with plain loads and stores
+  !> (measured against the sweep over owned-pair lists it replaced, whose gathers and
+  !> scatters cost as much as the arithmetic: search + sums 18.4 -> 9-10 ms at 1e5 in
+  !> 2-D); candidates beyond the support weigh exactly zero.  status = -2 when the cells
+  !> are smaller than support / cells_per_support (the block would not fit the ranges),
+  !> else 0.
+  subroutine pair_sums(nt, n, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, cell_start, &
+                       u, v, vol, kern, nstrip, strip_first, with_velocity, with_viscous, nts, ntl, &
+                       h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
+    integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip, nts, ntl
+    real(dp), intent(in) :: xs(n), ys(n), cs, u(n), v(n), vol(n)
+    integer(ip), intent(in) :: cell_of(n), cell_members(n), place(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous
     real(dp), intent(out) :: h(nt), dhdx(nt), dhdy(nt)
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
-    integer(ip) :: i, work
-    real(dp) :: w0
+    integer(ip), intent(out) :: status
+    integer, parameter :: lanes = 8  ! one 512-bit vector of reals
+    ! padding positions: far from every particle (their squares stay finite), zero volume
+    real(dp), parameter :: far = 1.0e150_dp
+    integer(ip) :: i, k, b, reach
+    integer(lp) :: work
+    real(dp) :: w0, q
+    logical :: moving
 
+    status = 0
+    if (n == 0) return
+    reach = ceiling(kern%support / cs)
+    if (reach > cells_per_support) then
+      status = -2
+      return
+    end if
+    moving = with_velocity .or. with_viscous
+    call reserve(xc, n + lanes); call reserve(yc, n + lanes); call reserve(vc, n + lanes)
+    call reserve(hc, n); call reserve(gxc, n); call reserve(gyc, n)
+    if (moving) then
+      call reserve(uc, n + lanes); call reserve(wc, n + lanes)
+    end if
+    if (with_velocity) then
+      call reserve(sxxc, n); call reserve(sxyc, n); call reserve(syxc, n); call reserve(syyc, n)
+    end if
+    if (with_viscous) then
+      call reserve(luc, n); call reserve(lvc, n)
+    end if
     w0 = depth_weight(kern, 0.0_dp)
-    !$omp parallel do schedule(static) if(nt >= min_pointwise)
-    do i = 1, nt
-      h(i) = vol(i) * w0
-      dhdx(i) = 0.0_dp
-      dhdy(i) = 0.0_dp
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(b)
+    do k = 1, n
+      b = cell_members(k)
+      xc(k) = xs(k)
+      yc(k) = ys(k)
+      vc(k) = vol(b)
+      hc(k) = vol(b) * w0
+      gxc(k) = 0.0_dp
+      gyc(k) = 0.0_dp
+      if (moving) then
+        uc(k) = u(b)
+        wc(k) = v(b)
+      end if
       if (with_velocity) then
-        gxx(i) = 0.0_dp; gxy(i) = 0.0_dp; gyx(i) = 0.0_dp; gyy(i) = 0.0_dp
+        sxxc(k) = 0.0_dp; sxyc(k) = 0.0_dp; syxc(k) = 0.0_dp; syyc(k) = 0.0_dp
       end if
       if (with_viscous) then
-        lu(i) = 0.0_dp; lv(i) = 0.0_dp
+        luc(k) = 0.0_dp; lvc(k) = 0.0_dp
       end if
     end do
     !$omp end parallel do
-    ! the span of the list slots: the owned pairs and a little slack, for the thread threshold
-    work = 0
-    if (nl > 0) work = nstart(nl) + counts(nl) - nstart(1)
-    if (kern%family == KERNEL_GAUSSIAN) then
-      call sweep_gaussian(with_velocity, with_viscous)
-    else if (with_velocity .and. with_viscous) then
-      call sweep_velocity_viscous()
-    else if (with_velocity) then
-      call sweep_velocity()
-    else if (with_viscous) then
-      call sweep_viscous()
-    else
-      call sweep_depth()
+    xc(n + 1:n + lanes) = far
+    yc(n + 1:n + lanes) = far
+    vc(n + 1:n + lanes) = 0.0_dp
+    if (moving) then
+      uc(n + 1:n + lanes) = 0.0_dp
+      wc(n + 1:n + lanes) = 0.0_dp
     end if
+    ! owned pairs, roughly (particles times the mean number of particles in half a
+    ! support, from the mean occupancy of the cells), for the thread threshold
+    q = kern%support / cs
+    work = int(real(n, dp) * n / (real(ncx, dp) * ncy) * merge(acos(-1.0_dp) * q * q / 2, q, ncy > 1), lp)
+    if (kern%family == KERNEL_GAUSSIAN) then
+      call cell_sweep_gaussian(with_velocity, with_viscous)
+    else if (with_velocity .and. with_viscous) then
+      call cell_sweep_velocity_viscous()
+    else if (with_velocity) then
+      call cell_sweep_velocity()
+    else if (with_viscous) then
+      call cell_sweep_viscous()
+    else
+      call cell_sweep_depth()
+    end if
+    !$omp parallel do schedule(static) if(nt >= min_pointwise) private(k)
+    do i = 1, nt
+      k = place(i)
+      h(i) = hc(k)
+      dhdx(i) = gxc(k)
+      dhdy(i) = gyc(k)
+      if (with_velocity) then
+        gxx(i) = sxxc(k); gxy(i) = sxyc(k); gyx(i) = syxc(k); gyy(i) = syyc(k)
+      end if
+      if (with_viscous) then
+        lu(i) = luc(k); lv(i) = lvc(k)
+      end if
+    end do
+    !$omp end parallel do
 
   contains
 
-    ! the sweep specialised to the polynomial kernels and to the sums asked for
-    subroutine sweep_depth()
+    subroutine cell_sweep_depth()
       logical, parameter :: polynomial = .true., velocity = .false., viscous = .false.
-      include "pair_sweep.inc"
-    end subroutine sweep_depth
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_depth
 
-    subroutine sweep_velocity()
+    subroutine cell_sweep_velocity()
       logical, parameter :: polynomial = .true., velocity = .true., viscous = .false.
-      include "pair_sweep.inc"
-    end subroutine sweep_velocity
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_velocity
 
-    subroutine sweep_viscous()
+    subroutine cell_sweep_viscous()
       logical, parameter :: polynomial = .true., velocity = .false., viscous = .true.
-      include "pair_sweep.inc"
-    end subroutine sweep_viscous
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_viscous
 
-    subroutine sweep_velocity_viscous()
+    subroutine cell_sweep_velocity_viscous()
       logical, parameter :: polynomial = .true., velocity = .true., viscous = .true.
-      include "pair_sweep.inc"
-    end subroutine sweep_velocity_viscous
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_velocity_viscous
 
     ! the Gaussian's exp does not vectorise: one scalar sweep, its sums chosen at run time
-    subroutine sweep_gaussian(velocity, viscous)
+    subroutine cell_sweep_gaussian(velocity, viscous)
       logical, intent(in) :: velocity, viscous
       logical, parameter :: polynomial = .false.
-      include "pair_sweep.inc"
-    end subroutine sweep_gaussian
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_gaussian
 
   end subroutine pair_sums
+
+  !> Grows a work array of pair_sums to at least m entries (its contents are not kept).
+  subroutine reserve(a, m)
+    real(dp), allocatable, intent(inout) :: a(:)
+    integer(ip), intent(in) :: m
+
+    if (allocated(a)) then
+      if (size(a) >= m) return
+      deallocate(a)
+    end if
+    allocate(a(m + m / 4))
+  end subroutine reserve
+
+  !> Sum of a sweep's per-lane partial sums, in lane order.
+  pure real(dp) function lane_sum(a)
+    real(dp), intent(in) :: a(:)
+    integer :: j
+
+    lane_sum = a(1)
+    do j = 2, size(a)
+      lane_sum = lane_sum + a(j)
+    end do
+  end function lane_sum
 
   !> Velocity gradient G_ab = dU_a/dx_b = S_ab / h_i (1/s), in place (0 where h_i = 0).
   subroutine velocity_gradient_from_sums(nt, h, gxx, gxy, gyx, gyy)

@@ -119,6 +119,7 @@ class Neighbours:
         self.n = 0
         self.nt = 0
         self.ntot = 0
+        self.lists_current = False  # the lists describe the particles binned last
 
     def _grid(self, x, y, support):
         cs = cell_side(support)
@@ -155,6 +156,10 @@ class Neighbours:
         gathered in one pass; forget() makes the next build count first."""
         require(x, y)
         self.bin(x, y, support)
+        self._lists(nt, support)
+
+    def _lists(self, nt: int, support: float) -> None:
+        """The owned-pair lists of the particles binned last (at their positions then)."""
         n = self.n
         if len(self.nstart) != n + 1:
             # The particle count changes with the number of periodic copies, which sit last;
@@ -182,6 +187,17 @@ class Neighbours:
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
         self._strips(support)
+        self.lists_current = True
+
+    def bin_for_sums(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
+        """Cells and strips for the pair sums of the first nt of x, y (engine.pair_sums
+        works from the cells alone): no neighbour lists.  owned_pairs() and pairs() list
+        the pairs of this binning (at the positions binned) when asked."""
+        require(x, y)
+        self.bin(x, y, support)
+        self.nt = nt
+        self._strips(support)
+        self.lists_current = False
 
     def build_adaptive(self, nt: int, sup: np.ndarray) -> None:
         """Owned-pair lists for per-particle supports sup (adaptive_smoothing): a pair is
@@ -202,6 +218,7 @@ class Neighbours:
                 break
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)
         self.nt, self.ntot = nt, int(ntot)
+        self.lists_current = True
         nfirst = max(self.ncx, self.ncy) + 2
         if len(self.strip_first) < nfirst:
             self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
@@ -232,10 +249,14 @@ class Neighbours:
     def permute_targets(self, order: np.ndarray) -> None:
         """Keep last build's counts in step with a permutation of the first len(order) particles."""
         k = len(order)
-        self.counts[:k] = self.counts[:k][order]
+        if len(self.counts) >= k:
+            self.counts[:k] = self.counts[:k][order]
+        self.lists_current = False
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
+        if not self.lists_current:
+            self._lists(self.nt, self.support)
         last = self.n if last is None else last
         counts = self.counts[first:last]
         a = np.repeat(np.arange(first, last), counts)
@@ -262,9 +283,12 @@ class Neighbours:
 
 
 def _lists(nb: Neighbours, nt: int) -> dict:
-    """Arguments of the pair sums for the first nt particles as targets."""
+    """Arguments of a sweep over the owned-pair lists for the first nt particles as targets
+    (the lists of the last binning, built now if the step's sums did without them)."""
     if nt > nb.nt:
         raise ValueError(f"neighbour lists were built for {nb.nt} targets, {nt} requested")
+    if not nb.lists_current:
+        nb._lists(nb.nt, nb.support)
     return {"nstart": nb.nstart[: nb.n], "counts": nb.counts[: nb.n], "nbr": nb.nbr, "nt": nt, "nl": nb.n,
             "ncap": len(nb.nbr), "nstrip": nb.nstrip, "strip_first": nb.strip_first[: nb.nstrip + 1],
             "strip_members": nb.cell_members, "n": nb.n}
@@ -280,17 +304,24 @@ _NONE = np.zeros(1)  # stands for the sums not asked for (never touched)
 
 
 def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, velocity=None, viscous=None) -> None:
-    """Every pair sum of a step in one sweep, each pair once (kernel_sums::pair_sums): h[:nt]
-    and grad h[:nt]; with velocity = (Sxx, Sxy, Syx, Syy) buffers also the raw
-    velocity-gradient sums, with viscous = (Lu, Lv) the raw viscous sums (finished by
-    velocity_gradient_from_sums and add_viscous_acceleration)."""
+    """Every pair sum of a step in one sweep, each pair once, straight from nb's cells
+    (kernel_sums::pair_sums; nb binned by bin_for_sums or build with a support at
+    least the kernel's): h[:nt] and grad h[:nt]; with velocity = (Sxx, Sxy, Syx, Syy)
+    buffers also the raw velocity-gradient sums, with viscous = (Lu, Lv) the raw viscous
+    sums (finished by velocity_gradient_from_sums and add_viscous_acceleration)."""
+    if nt > nb.nt:
+        raise ValueError(f"the cells were binned for {nb.nt} targets, {nt} requested")
     g = [a[:nt] for a in velocity] if velocity is not None else [_NONE] * 4
     lap = [a[:nt] for a in viscous] if viscous is not None else [_NONE] * 2
-    _core.pair_sums(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt],
-                    gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0], lv=lap[1],
-                    with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
-                    nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1,
-                    **_lists(nb, nt), **kern.args())
+    status = _core.pair_sums(
+        u=u, v=v, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3],
+        lu=lap[0], lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
+        nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1, nt=nt,
+        ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
+        xs=nb.xs, ys=nb.ys, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, cell_start=nb.cell_start,
+        cell_members=nb.cell_members, cell_of=nb.cell_of, place=nb.place, n=nb.n, **kern.args())
+    if status == -2:
+        raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
 
 
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:

@@ -2,10 +2,10 @@
 
 One evaluation of the accelerations at positions x (PHYSICS.md ss. 3-7):
   1. the terms' `begin_step` and `copies` hooks (ghost volumes, periodic copies), then
-     cell lists and owned-pair lists at the current positions (support l);
-  2. one sweep over the pairs (engine.pair_sums): depths h = sum V W (fluid), the depth
-     gradient, and the velocity-gradient and viscous sums the terms ask for; then the
-     terms' `after_depth` hooks (ghost wall depths);
+     cell lists at the current positions (support l);
+  2. one sweep over the pairs, straight from the cells (engine.pair_sums): depths
+     h = sum V W (fluid), the depth gradient, and the velocity-gradient and viscous sums
+     the terms ask for; then the terms' `after_depth` hooks (ghost wall depths);
   3. bed slope at each particle (skipped on a single plane), sigma_z/(rho h) = g cos
      theta plus the terms' `normal_stress` hooks (curvature);
   4. `prepare` hooks (finish the sweep's sums: strain rates), gravity along the bed and
@@ -254,7 +254,7 @@ class Simulation:
             for t in self._hooks["after_depth"]:
                 t.after_depth(self)
             return
-        self.nb.build(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
+        self.nb.bin_for_sums(self.all_particles("x"), self.all_particles("y"), p.n, self.kernel.support)
         self.depth_length = self.kernel.hs  # the l of the depths p.h
         # every pair sum of the step in one sweep: the depth, its gradient, and the velocity
         # and viscous sums of the terms that ask for them
