@@ -5,6 +5,7 @@ honest about what was written; and the small figure defects (sensor legend, empt
 axis)."""
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -132,13 +133,18 @@ def test_every_record_names_the_dasph_version_and_commit_that_wrote_it(site):
     import subprocess
     from dasph import __version__
     out, summary = site
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     first = (out / "resolved.nml").read_text().splitlines()[0]
-    assert first.startswith(f"! written by dasph {__version__} (git commit {commit or 'unknown'}"), first
+    if not (ROOT / ".git").exists():  # not a git checkout: no commit to name
+        assert first == f"! written by dasph {__version__} (git commit unknown)"
+        return
+    m = re.fullmatch(rf"! written by dasph {re.escape(__version__)} \(git commit ([0-9a-f]{{40}})(-modified)?\)", first)
+    assert m, first
+    commit = m.group(1)  # the checkout's HEAD when the run started, or before it (if HEAD has moved since)
+    assert subprocess.run(["git", "-C", str(ROOT), "merge-base", "--is-ancestor", commit, "HEAD"]).returncode == 0
     assert load_scene(out / "resolved.nml").material.rho == load_scene(SITE).material.rho
     listed = json.loads((out / "run_files.json").read_text())
     assert listed["dasph_version"] == summary["dasph_version"] == __version__
-    assert (listed["git_commit"] or "unknown").startswith(commit or "unknown")
+    assert listed["git_commit"].startswith(commit)
     csvs = sorted(f.relative_to(out).as_posix() for f in out.rglob("*.csv"))
     assert {"design_report.csv", "monitor.csv", "impact_force.csv"} <= set(csvs)
     assert set(csvs) <= set(listed["written"])
