@@ -218,7 +218,7 @@ def markdown(res: dict) -> str:
         lines += ["", "\\* the design load was reached after the run's late surge had begun (the kinetic energy of a mass "
                   "that had nearly stopped grew again, `dasph.diagnostics.energy_regrowth`; \"Late surges\" below); "
                   "for a ratio, in either run.", "",
-                  "Late surges (kinetic-energy growth after the mass had slowed below 5 % of its peak, from the low "
+                  "Late surges (kinetic-energy growth after the mass had slowed below 10 % of its peak, from the low "
                   "to the high, with their times):", "",
                   "| resolution | spreading | free field, confined | free field, quasi-2-D |", "|---|---|---|---|"]
         for lv in conv:
@@ -339,7 +339,7 @@ def write_doc(res: dict):
     if HEADING in text:
         a = text.index(HEADING)
         nxt = text.find("\n## ", a + len(HEADING))
-        text = text[:a] + section + (text[nxt + 1:] if nxt >= 0 else "")
+        text = text[:a] + section.rstrip("\n") + "\n\n" + (text[nxt + 1:] if nxt >= 0 else "")
     else:
         text = text.rstrip("\n") + "\n\n" + section
     DOC.write_text(text)

@@ -76,7 +76,7 @@ def design_load(t, values, window, t0=0.0) -> tuple[float, float]:
     return float(m[k]), float(np.asarray(t)[k])
 
 
-def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.05, factor=3.0) -> dict | None:
+def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.1, factor=3.0) -> dict | None:
     """A surge of a mass that had nearly stopped: after the kinetic energy has fallen below
     rest_fraction of its peak, the largest later rise over the lowest value before it.  With
     no new release nothing supplies energy to a stopping deposit on a gentle slope, so a rise by
