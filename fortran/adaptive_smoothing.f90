@@ -22,6 +22,14 @@
 !> and Laplacians (symmetric in i, j; no correction: they interpolate, they do not derive from
 !> an energy).  A pair interacts when r < max(support_i, support_j).
 !>
+!> Earth pressure (a per-particle pressure tensor P_i = g_n,i (k_x e1 e1 + k_y e2 e2)_i) enters
+!> the same way, each kernel's term with its own particle's P:
+!>   a_i = -1/2 sum_j V_j [P_i grad W(r_ij, l_i) / Omega_i + P_j grad W(r_ij, l_j) / Omega_j],
+!> the gradient of 1/2 sum_k V_k g_n,k k_k h_k for a frozen isotropic k (energy kept, pair forces
+!> antisymmetric).  The plain P_i grad h_i gives j's kernel term i's coefficient: where a thin
+!> particle with a long kernel (a front, active k) reaches a compressed one (passive k, 11 times
+!> more), the push it exerts is multiplied by the wrong k, and the compression feeds itself.
+!>
 !> Neighbour lists hold each pair once, listed by its owner, the particle with the larger
 !> support (ties: the one first in cell order), which finds the other within its own support.
 !> Each particle searches the cells within its own support of its cell (cells sized from a
@@ -37,7 +45,7 @@ module adaptive_smoothing
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
-            adaptive_point_sums, scaled_weight
+            adaptive_pressure_sums, adaptive_point_sums, scaled_weight
 
   real(dp), parameter :: pi = acos(-1.0_dp)
 
@@ -424,6 +432,74 @@ contains
       !$omp end parallel do
     end do
   end subroutine adaptive_pair_sums
+
+  !> Earth-pressure accelerations with per-particle lengths (see the module's comment): adds
+  !> -1/2 sum_j V_j [P_a grad W(l_a)/Omega_a + P_b grad W(l_b)/Omega_b] to (ax, ay) of the
+  !> targets 1..nt, P = (pxx, pxy; pxy, pyy) per particle: the fluid's own, a periodic copy's
+  !> its source's; a ghost (nt < j <= nown) takes its fluid partner's P, so that the wall
+  !> pushes on each particle with that particle's coefficient.  Lists and strips as
+  !> adaptive_pair_sums.
+  subroutine adaptive_pressure_sums(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, sh, nstart, nbr, nstrip, &
+                                    strip_first, strip_members, ax, ay)
+    integer(ip), intent(in) :: nt, nown, n, nstart(n + 1), nbr(*), nstrip
+    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
+    real(dp), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
+    type(shape_t), intent(in) :: sh
+    real(dp), intent(inout) :: ax(nt), ay(nt)
+    integer(ip) :: a, b, k, s, t, colour
+    real(dp) :: dx, dy, r, fa, fb, cxx, cxy, cyy, fx, fy, sx, sy, va
+    real(dp) :: axx, axy, ayy, bxx, bxy, byy
+    logical :: a_ghost
+
+    do colour = 1, 3
+      !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
+      !$omp private(t, a, b, k, dx, dy, r, fa, fb, cxx, cxy, cyy, fx, fy, sx, sy, va, axx, axy, ayy, &
+      !$omp bxx, bxy, byy, a_ghost)
+      do s = colour, nstrip, 3
+        do t = strip_first(s), strip_first(s + 1) - 1
+          a = strip_members(t)
+          va = vol(a)
+          a_ghost = a > nt .and. a <= nown
+          sx = 0.0_dp; sy = 0.0_dp
+          do k = nstart(a), nstart(a + 1) - 1
+            b = nbr(k)
+            ! a ghost's P is its partner's (a pair of a ghost and a copy is never listed)
+            if (a_ghost) then
+              axx = pxx(b); axy = pxy(b); ayy = pyy(b)
+            else
+              axx = pxx(a); axy = pxy(a); ayy = pyy(a)
+            end if
+            if (b > nt .and. b <= nown) then
+              bxx = axx; bxy = axy; byy = ayy
+            else
+              bxx = pxx(b); bxy = pxy(b); byy = pyy(b)
+            end if
+            dx = x(a) - x(b)
+            dy = y(a) - y(b)
+            r = sqrt(dx * dx + dy * dy)
+            fa = gradient(sh, r, 1.0_dp / l(a)) / omega(a)
+            fb = gradient(sh, r, 1.0_dp / l(b)) / omega(b)
+            cxx = axx * fa + bxx * fb
+            cxy = axy * fa + bxy * fb
+            cyy = ayy * fa + byy * fb
+            fx = 0.5_dp * (cxx * dx + cxy * dy)
+            fy = 0.5_dp * (cxy * dx + cyy * dy)
+            sx = sx - vol(b) * fx
+            sy = sy - vol(b) * fy
+            if (b <= nt) then
+              ax(b) = ax(b) + va * fx
+              ay(b) = ay(b) + va * fy
+            end if
+          end do
+          if (a <= nt) then
+            ax(a) = ax(a) + sx
+            ay(a) = ay(a) + sy
+          end if
+        end do
+      end do
+      !$omp end parallel do
+    end do
+  end subroutine adaptive_pressure_sums
 
   !> Scatter sums at points p: wsum(p) = sum_j W(|p - x_j|, l_j) and
   !> out(p, c) = sum_j vals(j, c) W(|p - x_j|, l_j) over the particles j <= jmax, each

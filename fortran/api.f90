@@ -518,6 +518,29 @@ subroutine adaptive_pair_sums(nt, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, l,
                  gxx, gxy, gyx, gyy, lu, lv)
 end subroutine adaptive_pair_sums
 
+subroutine adaptive_pressure_sums(nt, nown, n, ncap, nstrip, x, y, vol, l, omega, pxx, pxy, pyy, family, dims, &
+                                  nstart, nbr, strip_first, strip_members, ax, ay)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use adaptive_smoothing, only: make_shape, pressure_impl => adaptive_pressure_sums
+  implicit none
+  integer(c_int), intent(in) :: nt, nown, n, ncap, nstrip, family, dims
+  real(c_double), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
+  integer(c_int), intent(in) :: nstart(n + 1), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  real(c_double), intent(inout) :: ax(nt), ay(nt)
+  call pressure_impl(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, make_shape(family, dims), nstart, nbr, &
+                     nstrip, strip_first, strip_members, ax, ay)
+end subroutine adaptive_pressure_sums
+
+subroutine earth_pressure_tensor(n, gn, kx, ky, ex, ey, pxx, pxy, pyy)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use momentum, only: tensor_impl => earth_pressure_tensor
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: gn(n), kx(n), ky(n), ex(n), ey(n)
+  real(c_double), intent(inout) :: pxx(n), pxy(n), pyy(n)
+  call tensor_impl(n, gn, kx, ky, ex, ey, pxx, pxy, pyy)
+end subroutine earth_pressure_tensor
+
 subroutine adaptive_point_sums(np, px, py, jmax, n, nv, vals, l, xs, ys, xmin, ymin, cs, ncx, ncy, &
                                cell_start, cell_members, family, dims, sup_max, wsum, out)
   use, intrinsic :: iso_c_binding, only: c_int, c_double

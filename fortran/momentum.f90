@@ -7,7 +7,7 @@ module momentum
   implicit none
   private
   public :: set_gravity, bed_normal_gravity, add_centripetal, add_hydrostatic_pressure, &
-            add_earth_pressure, predict_velocity, advance_positions, drift_positions
+            add_earth_pressure, earth_pressure_tensor, predict_velocity, advance_positions, drift_positions
 
 contains
 
@@ -88,6 +88,24 @@ contains
     end do
     !$omp end parallel do
   end subroutine add_earth_pressure
+
+  !> The pressure tensor gn (kx e1 e1 + ky e2 e2) of add_earth_pressure, whose product with
+  !> grad h is that acceleration (with per-particle lengths each kernel's term takes its own
+  !> particle's tensor, adaptive_smoothing::adaptive_pressure_sums).
+  subroutine earth_pressure_tensor(n, gn, kx, ky, ex, ey, pxx, pxy, pyy)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: gn(n), kx(n), ky(n), ex(n), ey(n)
+    real(dp), intent(out) :: pxx(n), pxy(n), pyy(n)
+    integer(ip) :: i
+
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
+    do i = 1, n
+      pxx(i) = gn(i) * (kx(i) * ex(i) * ex(i) + ky(i) * ey(i) * ey(i))
+      pxy(i) = gn(i) * (kx(i) - ky(i)) * ex(i) * ey(i)
+      pyy(i) = gn(i) * (kx(i) * ey(i) * ey(i) + ky(i) * ex(i) * ex(i))
+    end do
+    !$omp end parallel do
+  end subroutine earth_pressure_tensor
 
   !> Tentative velocity U* = U + dt a (eq. 38, before basal resistance).
   subroutine predict_velocity(n, dt, ax, ay, u, v)

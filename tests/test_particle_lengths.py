@@ -212,6 +212,90 @@ def test_a_state_taken_mid_run_continues_bit_for_bit():
         np.testing.assert_array_equal(getattr(sim.p, k)[:nf], getattr(resumed.p, k)[:nf])
 
 
-def test_per_particle_lengths_with_earth_pressure_warn_of_the_measured_instability():
-    with pytest.warns(UserWarning, match="smoothing: 'particle' with earth pressure is unstable"):
-        load_scene(ROOT / "inputs" / "usgs_flume.nml", ["numerics.smoothing='particle'"])
+def test_earth_pressure_sums_equal_brute_force_and_conserve_momentum(cloud):
+    """a_i = -1/2 sum_j V_j [P_i grad W(l_i)/Omega_i + P_j grad W(l_j)/Omega_j] with a random
+    symmetric tensor P per particle, over all pairs in NumPy; sum_i V_i a_i = 0 to round-off."""
+    c = cloud
+    n = len(c["x"])
+    rng = np.random.default_rng(2)
+    pxx, pyy = rng.uniform(2, 40, n), rng.uniform(2, 40, n)
+    pxy = rng.uniform(-1, 1, n) * np.sqrt(pxx * pyy)
+    ax, ay = np.zeros(n), np.zeros(n)
+    engine.adaptive_pressure_sums(c["nb"], c["vol"], c["l"], c["omega"], (pxx, pxy, pyy), c["kern"], ax, ay, n, n)
+    dx, dy, _, _, f, _ = _brute(c)
+    fa, fb = f(c["l"][:, None]) / c["omega"][:, None], f(c["l"][None, :]) / c["omega"][None, :]
+    cxx, cxy, cyy = (P[:, None] * fa + P[None, :] * fb for P in (pxx, pxy, pyy))
+    ex = -0.5 * (c["vol"][None, :] * (cxx * dx + cxy * dy)).sum(1)
+    ey = -0.5 * (c["vol"][None, :] * (cxy * dx + cyy * dy)).sum(1)
+    np.testing.assert_allclose(ax, ex, rtol=0, atol=1e-13 * np.abs(ex).max())
+    np.testing.assert_allclose(ay, ey, rtol=0, atol=1e-13 * np.abs(ey).max())
+    scale = np.sum(c["vol"] * np.hypot(ax, ay))
+    assert abs(np.sum(c["vol"] * ax)) < 1e-14 * scale and abs(np.sum(c["vol"] * ay)) < 1e-14 * scale
+
+
+def test_frozen_earth_pressure_keeps_the_energy_with_per_particle_lengths(monkeypatch):
+    """A frictionless 1-D dam break (10 m x 1 m, 200 particles, B = 10) with an earth-pressure
+    coefficient frozen per particle at k = 1 + 0.6 cos(2 pi s / 5 m): the energy
+    kinetic + potential + 1/2 rho g sum k V h stays within 1 % of the internal energy over 1 s
+    (measured 4.7e-3, the spiky gradient against the poly6 depth; with k = 1 the same case keeps
+    it as closely).  The plain form k_i grad h_i, with j's kernel term at i's k, gains 6 % in
+    that second, with one length as with one per particle."""
+    from dasph import terms
+    from dasph.config import build_scene
+    monkeypatch.setattr(terms.EarthPressure, "update_k", lambda self, sim, dt: None)
+    sc = build_scene({
+        "scene": {"dims": 1, "t_end": 1.0},
+        "material": {"rheology": "voellmy", "phi_bed": [0.0], "xi": 0.0, "earth_pressure": True,
+                     "phi_int": 40.0, "stiffness": 200.0},
+        "topography": {"seg_length": [60.0], "seg_slope": [0.0], "s_start": -30.0},
+        "release": {"s_min": -10.0, "s_max": 0.0, "depth": 1.0, "spacing": 0.05},
+        "numerics": {"B": 10.0, "smoothing": "particle", "threads": 1},
+    }, ROOT / "frozen_k.nml")
+    sim = Simulation(sc)
+    p, nf = sim.p, sim.p.n_fluid
+    p.kx[:nf] = p.ky[:nf] = 1.0 + 0.6 * np.cos(2 * math.pi * p.x[:nf] / 5.0)
+    rho_g = sc.material.rho * sim.g
+
+    def energy():
+        e = sim.energy()  # its internal part is 1/2 rho g sum V h (k = 1, a flat bed): the same
+        # depth sum again, to weight each particle with its k
+        sim.make_copies()
+        nb = engine.Neighbours()
+        nb.bin(sim.all_particles("x"), sim.all_particles("y"), sim.kernel.support)
+        depth = np.zeros(nf)
+        engine.particle_lengths(nb, sim.all_particles("vol"), sim.kernel, sim.B, sim.all_particles("l").copy(),
+                                depth, np.ones(nf), np.zeros(nf, np.int32), nf, sim.L_CAP * sim.kernel.hs)
+        assert 0.5 * rho_g * np.sum(p.vol[:nf] * depth) == pytest.approx(e["internal"], rel=1e-12)
+        internal = 0.5 * rho_g * np.sum(p.kx[:nf] * p.vol[:nf] * depth)
+        return e["kinetic"] + e["potential"] + internal, internal
+
+    e0, internal0 = energy()
+    drift = []
+    for t in (0.25, 0.5, 0.75, 1.0):
+        sim.run_until(t)
+        drift.append(abs(energy()[0] - e0) / internal0)
+    assert sim.kinetic_energy() > 0.2 * internal0  # it moved
+    assert max(drift) < 1e-2
+
+
+def test_the_usgs_head_box_with_per_particle_lengths_and_earth_pressure_drains_stably():
+    """The USGS head box released at once (no gate; 752 particles, the strain-driven k of the
+    scene, per-particle lengths): over 0.4 s it only drains, so no depth exceeds the release's
+    deepest (1 %) and nothing runs back upslope faster than 0.1 m/s (measured 1.613 against
+    1.617 m, -0.006 m/s, 251 steps).  With the plain k_i grad h_i it piled up against the back
+    wall: 10.6 m deep, -29.6 m/s, smoothing lengths down to 5 mm, 2955 steps."""
+    sc = load_scene(ROOT / "inputs" / "usgs_flume.nml",
+                    ["numerics.smoothing='particle'", "numerics.threads=1", "boundaries.gate=.false.",
+                     "release.spacing=0.00625"])
+    sim = Simulation(sc)
+    assert sim.dims == 1 and "earth_pressure" in sim.active
+    h0 = sim.p.h[: sim.p.n_fluid].max()
+    deepest, upslope = 0.0, 0.0
+    while sim.t < 0.4:
+        sim.step(0.4 - sim.t)
+        nf = sim.p.n_fluid
+        deepest = max(deepest, sim.p.h[:nf].max())
+        upslope = min(upslope, sim.p.u[:nf].min())
+    assert deepest < 1.01 * h0
+    assert upslope > -0.1
+    assert sim.p.kx[: sim.p.n_fluid].min() < 0.5  # the draining mass went active

@@ -688,11 +688,6 @@ def validate(sc: Scene) -> Scene:
             _check_B(p, "B_channel", nm.B_channel, nm.kernel, 1, "the quasi-2-D channel phase of the hand-over")
         elif sc.monitor.free_field:
             _check_B(p, "B", nm.B, nm.kernel, 1, "also used by the quasi-2-D free-field run")
-    if nm.smoothing == "particle" and sc.material.earth_pressure:
-        warnings.warn(f"{p}: &numerics smoothing: 'particle' with earth pressure is unstable where the passive "
-                      "coefficient builds up (measured: the USGS head box after the gate opens piles up against "
-                      "its back wall, 8.9 m deep with upslope speeds of 20 m/s; docs/accuracy_cost.md)",
-                      stacklevel=2)
     alpha = artificial_viscosity(sc)
     if alpha > 0.0 and nm.smoothing == "particle":
         raise InputError(p, "numerics", "artificial_viscosity",

@@ -409,6 +409,19 @@ def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, 
                              **kern.shape_args())
 
 
+def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel, ax, ay, nt: int,
+                           nown: int) -> None:
+    """Adds the earth-pressure accelerations with per-particle lengths to ax[:nt], ay[:nt]:
+    each kernel's term with its own particle's pressure tensor pressure = (pxx, pxy, pyy)
+    (over the neighbour set; ghosts, nt <= j < nown, take their partner's);
+    adaptive_smoothing::adaptive_pressure_sums."""
+    _core.adaptive_pressure_sums(nt=nt, nown=nown, n=nb.n, x=nb.x, y=nb.y, vol=vol, l=l, omega=omega,
+                                 pxx=pressure[0], pxy=pressure[1], pyy=pressure[2], ax=ax[:nt], ay=ay[:nt],
+                                 nstart=nb.nstart[: nb.n + 1], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
+                                 strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
+                                 **kern.shape_args())
+
+
 def adaptive_point_sums(px, py, nb: Neighbours, vals: np.ndarray, kern: Kernel, jmax: int | None = None):
     """(sum_j W_j(p), sum_j vals[j, c] W_j(p)) at points p, each particle j <= jmax of the
     set binned in nb weighted with its own kernel W(|p - x_j|, l_j) (kern.lengths)."""

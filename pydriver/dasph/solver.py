@@ -188,11 +188,15 @@ class Simulation:
 
     def copy_lengths(self) -> None:
         """Periodic copies carry their source's smoothing length and grad-h factor."""
+        for name in ("l", "omega"):
+            self.copy_values(self.ext[name])
+
+    def copy_values(self, buf: np.ndarray) -> None:
+        """buf[n:n_all], the periodic copies' entries, from their sources' entries."""
         n = self.p.n
         for t in self._hooks["copies"]:
             src = np.abs(t.src[: self.n_all - n]) - 1
-            for name in ("l", "omega"):
-                self.ext[name][n: self.n_all] = self.ext[name][src]
+            buf[n: self.n_all] = buf[src]
 
     def max_support(self) -> float:
         """The largest kernel support of the fluid (m)."""

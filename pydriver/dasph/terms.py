@@ -137,11 +137,26 @@ class EarthPressure(PressureGradient):
         self.add_acceleration(sim, sim.ax, sim.ay)
 
     def add_acceleration(self, sim, ax, ay):
-        """Adds the pressure acceleration with the current k_x, k_y in the principal directions."""
+        """Adds the pressure acceleration with the current k_x, k_y in the principal directions;
+        with per-particle lengths each kernel's term takes its own particle's coefficients
+        (adaptive_smoothing::adaptive_pressure_sums: the plain k_i grad h_i is unstable there)."""
         p = sim.p
         nf = p.n_fluid
-        engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
-                                        self.dhdx, self.dhdy, ax, ay, n=nf)
+        if not sim.adaptive:
+            engine._core.add_earth_pressure(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
+                                            self.dhdx, self.dhdy, ax, ay, n=nf)
+            return
+        cap = len(sim.ext["x"])
+        if getattr(self, "pressure", None) is None or len(self.pressure[0]) != cap:
+            self.pressure = tuple(np.zeros(cap) for _ in range(3))
+        engine._core.earth_pressure_tensor(sim.gn, p.kx[:nf], p.ky[:nf], p.ex[:nf], p.ey[:nf],
+                                           *(a[:nf] for a in self.pressure), n=nf)
+        for a in self.pressure:
+            sim.copy_values(a)
+        n_all = sim.n_all
+        engine.adaptive_pressure_sums(sim.nb, sim.all_particles("vol"), sim.all_particles("l"),
+                                      sim.ext["omega"][:n_all], tuple(a[:n_all] for a in self.pressure),
+                                      sim.kernel, ax, ay, nf, p.n)
 
     def bounds(self, sim):
         """(kx_act, kx_pass, ky_act, ky_pass) at every fluid particle now."""
