@@ -254,7 +254,8 @@ def markdown(results) -> list[str]:
     lines += ["", "![profiles](img/smoothing_profiles.png)", ""]
     if "usgs" in results:
         g, p = results["usgs"]["global"], results["usgs"]["particle"]
-        lines += ["USGS (`inputs/usgs_flume.nml` as shipped, its free-field companion):", "",
+        where = results["usgs"].get("label", "as shipped")
+        lines += [f"USGS (`inputs/usgs_flume.nml` {where}, its free-field companion):", "",
                   "| | global | per particle |", "|---|---|---|"]
         for key, label in (("share_beside_mouth", "deposit share beside the mouth"),
                            ("max_depth", "deposit peak depth (m)"), ("width", "deposit width (m)"),
@@ -277,17 +278,29 @@ def markdown(results) -> list[str]:
         "radial dam break's by half, the radial Coulomb collapse's by 15 %. It costs 3-4 times the run "
         "time in 1-D (fewer, dearer steps) and about 6 times per 2-D step (the Newton iteration and the "
         "lists by the larger support; not yet optimised).",
-        "- The USGS run fails: after the gate opens the head box, with earth pressure (k up to the passive "
-        "4.43), piles up against its back wall (8.9 m deep, upslope speeds of 20 m/s, smoothing lengths "
-        "down to 0.005 m at 0.35 s), the 1-D phase takes 10 times the steps and the loads are meaningless "
-        "(the table's per-particle column). Without earth pressure the same head box is stable (273 steps "
-        "in the first 0.4 s, as with the global length), and so it is with the grad-h factor set to 1 "
-        "(the plain mean of the two kernels), but not with it clamped to [0.8, 1.25] nor with it applied to the "
-        "strain rates too (umin -13 and -15 m/s at 0.4 s); the plain form is as accurate in 1-D and on the 30 deg plane "
-        "(Ritter E(4 s) 0.0017, plane 0.0103) but loses the radial gains (0.0174 frictionless, 0.0192 "
-        "Coulomb, worse than the global length there). So the per-particle length stays an option "
-        "(`numerics.smoothing = 'particle'`, a warning with earth pressure) and the global length the "
-        "default, until the earth-pressure coupling is understood.", ""]
+        "- The USGS run failed at first: after the gate opened the head box, with earth pressure (k up to "
+        "the passive 4.43), piled up against its back wall (8.9 m deep, upslope speeds of 20 m/s, smoothing "
+        "lengths down to 0.005 m at 0.35 s) and the 1-D phase took 10 times the steps. Without earth "
+        "pressure it was stable, and with the grad-h factor set to 1, but that plain form loses the radial "
+        "gains (0.0174 frictionless, 0.0192 Coulomb).",
+        "- The cause was the form of the earth-pressure force, not the strain rates or the time step (which "
+        "already uses `sqrt(k g_n h)`): `-g_n k_i grad h_i` with the pair-symmetrised `grad h_i` gives the "
+        "term of `j`'s kernel `i`'s coefficient. Behind the opening gate a compressed particle (k rising "
+        "toward 4.43) sits within the long kernels of the thin particles of the front (k = 0.39), whose push "
+        "on it is then multiplied elevenfold; it is driven upslope, compresses the next, and the compression "
+        "runs upslope at about 8 m/s (t = 0.01-0.06 s). With each kernel's term at its own particle's "
+        "pressure tensor (the conservative form, docs/physics.md) the head box drains as with the global "
+        "length. Measured on the USGS scene at `release.spacing=0.00625` from a head box settled behind the "
+        "gate with per-particle lengths (one thread, machine loaded by other sessions; counts, not times), "
+        "the first 0.4 s after the gate opens: 1-D channel phase (752 particles) before: 5073 steps, depth up "
+        "to 4.99 m, upslope speeds up to 31.6 m/s, smallest length 0.015 m; after: 300 steps, depth 1.51 m at "
+        "0.4 s (never above the settled 1.87 m), no particle moving upslope, k at most 1.03, smallest length "
+        "0.057 m; the global length: 288 steps, 1.44 m. Quasi-3-D from the start (`scene.handover=.false.`, "
+        "9776 particles): before 854 steps, min u -22.9 m/s; after 266 steps, depth 1.73 m, min u 0; global "
+        "296 steps, 1.73 m. The dam breaks and radial cases above have no earth pressure and do not change. "
+        "A frictionless run with k frozen per particle at 0.4-1.6 keeps its energy to 4.7e-3 of the internal "
+        "energy over 1 s with the new form and gains 6 % with the old one (1-D, 200 particles; the global "
+        "length's plain form gains 5.9 %); both are tests.", ""]
     return lines
 
 
@@ -296,10 +309,12 @@ def main():
     ap.add_argument("--only", nargs="*", choices=list(CASES))
     ap.add_argument("--usgs-from", nargs=2, metavar=("GLOBAL_DIR", "PARTICLE_DIR"),
                     help="take the USGS comparison from two finished runs' summary.json instead of running it")
+    ap.add_argument("--usgs-label", default="as shipped",
+                    help="how those runs differ from the shipped scene (for the table's heading)")
     args = ap.parse_args()
     if args.usgs_from:
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        results["usgs"] = {}
+        results["usgs"] = {"label": args.usgs_label}
         for mode, folder in zip(MODES, args.usgs_from):
             summary = json.loads((Path(folder) / "summary.json").read_text())
             results["usgs"][mode] = usgs_fields(summary, summary["wall_time_s"])

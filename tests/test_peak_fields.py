@@ -295,3 +295,10 @@ def test_per_particle_smoothing_lengths_weight_each_particle_with_its_own_kernel
     assert wet.any()
     speed = np.hypot(qx, w @ (vol * v)).reshape(S.shape)[wet] / h.reshape(S.shape)[wet]
     np.testing.assert_allclose(pk.maxima()[1][wet], speed, rtol=1e-10)
+    # with an active subset (a run's sampling once part of the flow rests): the cells near it,
+    # summed over the particles near those, each with its own length (they were all lengths)
+    part = PeakFields(scene(boundaries__periodic_sides=False))
+    part.update(2, engine.Kernel("poly6", 2, 0.15, lengths), x, y, vol, u, v, active=x > 1.1, reach=0.2)
+    got = part.maxima()[0]
+    assert 0 < (got > 0).sum() < (pk.maxima()[0] > 0).sum()
+    np.testing.assert_allclose(got[got > 0], pk.maxima()[0][got > 0], rtol=1e-10)

@@ -252,6 +252,8 @@ class PeakFields:
         ej, ei = np.nonzero(evaluated)
         box = (max(0, (ei.min() - pad) * nb), min(g.ns, (ei.max() - pad + 1) * nb),
                max(0, (ej.min() - pad) * nb), min(g.ny, (ej.max() - pad + 1) * nb))
+        if kernel.lengths is not None:  # per-particle lengths: those of the particles summed
+            kernel = type(kernel)(kernel.name, kernel.dims, kernel.hs, kernel.lengths[near])
         engine.fold_peak_fields(x[near], y[near], vol[near], u[near], v[near], kernel, (g.s0, g.y0), (g.ds, g.dy),
                                 box, self._bed, evaluated.astype(np.int32), nb, pad, self.min_depth, c, maxima)
 
