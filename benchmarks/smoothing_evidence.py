@@ -300,7 +300,29 @@ def markdown(results) -> list[str]:
         "296 steps, 1.73 m. The dam breaks and radial cases above have no earth pressure and do not change. "
         "A frictionless run with k frozen per particle at 0.4-1.6 keeps its energy to 4.7e-3 of the internal "
         "energy over 1 s with the new form and gains 6 % with the old one (1-D, 200 particles; the global "
-        "length's plain form gains 5.9 %); both are tests.", ""]
+        "length's plain form gains 5.9 %); both are tests."]
+    if "usgs" in results and "label" in results["usgs"]:
+        g, p = results["usgs"]["global"], results["usgs"]["particle"]
+        ratios = [(a["distance_m"], a["ratio"], b["ratio"]) for a, b in zip(g["impact"], p["impact"])
+                  if a["distance_m"] <= 8.0]
+        lines.append(
+            f"- The USGS run with the fix ({results['usgs']['label']}) is stable to rest: {p['steps']} steps against "
+            f"{g['steps']}, the front at the mouth at {p['mouth_arrival_s']:.2f} s against {g['mouth_arrival_s']:.2f} s, "
+            f"the widest |y| {p['max_abs_y_m']:.2f} m against {g['max_abs_y_m']:.2f} m, the deposit's share beside "
+            f"the mouth {p['deposit'].get('share_beside_mouth', float('nan')):.3f} against "
+            f"{g['deposit'].get('share_beside_mouth', float('nan')):.3f}; the 3-D / free-field load ratio at "
+            + ", ".join(f"{d:g} m {rp:.2f} against {rg:.2f}" for d, rg, rp in ratios)
+            + f"; wall time {p['wall_s']:.0f} s against {g['wall_s']:.0f} s (loaded machine). With per-particle "
+            "lengths the earth pressure is the conservative form, which the global length does not use, so "
+            "the USGS difference is that of both choices; there is no measured outline or load beside the mouth "
+            "to say which is nearer.")
+    lines += [
+        "- So the per-particle length is not yet the 2-D default: it is better on every dam break and radial "
+        "case, and now stable on the USGS scene, but the USGS comparison has no reference to call it no "
+        "worse, and a 2-D step costs about 12 times the global one on the settled USGS head box (main f97127f; 9,776 "
+        "particles: 49.6 against 4.4 ms of CPU, 1.7 times the pairs; the owned-pair lists by the larger "
+        "support 45 % of it, the Newton lengths 23 %, the earth-pressure sums 13 %), where issue 15 asks "
+        "for 1.5 times.", ""]
     return lines
 
 
