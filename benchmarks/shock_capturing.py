@@ -29,12 +29,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "shock_capturing.json"
 SCENE = ROOT / "inputs" / "usgs_flume.nml"
-SPACING = {1500: 0.003133, 2121: 0.0022155}
+SPACING = {1500: 0.003133, 2121: 0.0022155, 3000: 0.0015665}
 QUASI_2D = ["scene.dims=1", "scene.handover=.false.", "boundaries.periodic_sides=.false.", "numerics.B=10.0"]
 COMMON = ["monitor.free_field=.false.", "monitor.animation=.false.", "numerics.threads=1"]
 CONFINED = ["monitor.free_field=.true.", "monitor.free_field_form='confined'", "release.spacing=0.00625",
             "release.spacing_y=0.2"]
+# the confined quasi-3-D free field alone at the paper's counts (1500 / 19,500): runner.free_field_scenes'
+# companion run as the scene itself (periodic sides to the end of the bed at s = 183.06 m)
+CONFINED_PAPER = ["boundaries.periodic_until=183.06", "monitor.free_field=.false.", "output.peak_fields=.false."]
 LINES = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
+MOUTH = 83.06  # s of the channel mouth (usgs_flume.nml channel_end)
 
 
 def run(name: str, overrides: list[str], out_root: Path) -> dict:
@@ -61,20 +65,24 @@ def energy_history(folder: Path):
 
 
 def surge(t, ke, speed) -> dict:
-    """The first minimum of KE after its peak below 10 % of the peak (the mass first nearly at
-    rest), the largest KE and speed after it, and their ratio."""
+    """The late growth of the kinetic energy: from the first time it falls below 10 % of its
+    peak (the mass nearly at rest), the largest ratio of KE to its running minimum since then,
+    with the times of that minimum and maximum (1 where it only decays), and the largest
+    speed after the mass first fell below 10 %."""
     k_peak = max(range(len(ke)), key=ke.__getitem__)
-    k_min = None
-    for k in range(k_peak + 1, len(ke) - 1):
-        if ke[k] < 0.1 * ke[k_peak] and ke[k] <= ke[k - 1] and ke[k] <= ke[k + 1]:
-            k_min = k
-            break
-    if k_min is None:
-        return {"ke_peak_J": ke[k_peak], "t_peak_s": t[k_peak], "first_minimum": None}
-    k_late = max(range(k_min, len(ke)), key=ke.__getitem__)
-    return {"ke_peak_J": ke[k_peak], "t_peak_s": t[k_peak], "t_first_min_s": t[k_min], "ke_first_min_J": ke[k_min],
-            "t_late_max_s": t[k_late], "ke_late_max_J": ke[k_late], "late_growth": ke[k_late] / max(ke[k_min], 1e-300),
-            "max_speed_after_min": max(speed[k_min:]), "t_end_s": t[-1]}
+    k10 = next((k for k in range(k_peak, len(ke)) if ke[k] < 0.1 * ke[k_peak]), None)
+    out = {"ke_peak_J": ke[k_peak], "t_peak_s": t[k_peak], "t_end_s": t[-1]}
+    if k10 is None:
+        return {**out, "late_growth": None}
+    best, k_min, k_best, k_low = 1.0, k10, k10, k10
+    for k in range(k10, len(ke)):
+        if ke[k] < ke[k_low]:
+            k_low = k
+        if ke[k] / max(ke[k_low], 1e-300) > best:
+            best, k_min, k_best = ke[k] / max(ke[k_low], 1e-300), k_low, k
+    return {**out, "t_below_10pc_s": t[k10], "t_first_min_s": t[k_min], "ke_first_min_J": ke[k_min],
+            "t_late_max_s": t[k_best], "ke_late_max_J": ke[k_best], "late_growth": best,
+            "max_speed_after_min": max(speed[k10:])}
 
 
 def measures(folder: Path, prefix: str = "") -> dict:
@@ -83,6 +91,7 @@ def measures(folder: Path, prefix: str = "") -> dict:
     loads = {f"{row['distance']:g}": row for row in summary.get("impact_force", []) if row["distance"] in LINES}
     out["mouth_arrival_s"] = summary.get("mouth_arrival_s")
     out["came_to_rest"] = summary.get("came_to_rest")
+    out["runout_s"] = summary.get("runout_s")
     out["loads"] = loads
     out["steps"] = summary.get("steps")
     return out
@@ -118,6 +127,59 @@ def stoker_table(alphas) -> list[dict]:
     return rows
 
 
+def table(results: dict) -> str:
+    """The markdown tables of docs/shock_capturing.md from the results file."""
+    rows = ["| run | alpha | KE low before the rise (J, s) | late KE max (J, s) | late max / peak | late growth | max speed after (m/s) "
+            "| at rest | mouth (s) | front at the end (m past the mouth) | " + " | ".join(f"{d:g} m" for d in LINES) + " |",
+            "|---" * (10 + len(LINES)) + "|"]
+    for name, r in sorted(results["runs"].items(), key=lambda kv: kv[0]):
+        if "error" in r:
+            continue
+        for label, m in [(name, r)] + ([(name + " free field", r["free_field"])] if "free_field" in r else []):
+            g = m.get("late_growth")
+            low = f"{m['ke_first_min_J']:.3g} at {m['t_first_min_s']:.2f}" if g and g > 1.0 else "-"
+            high = f"{m['ke_late_max_J']:.3g} at {m['t_late_max_s']:.2f}" if g and g > 1.0 else "-"
+            loads = [m["loads"].get(f"{d:g}") for d in LINES]
+            cells = [f"{q['F_per_width_max'] / 1e3:.1f} ({q['t_of_max']:.1f} s)" if q else "-" for q in loads]
+            mouth = m.get("mouth_arrival_s")
+            kind, _, alpha = label.partition("_a")
+            alpha, _, part = alpha.partition(" ")
+            late = m["ke_late_max_J"] / m["ke_peak_J"] if g and g > 1.0 else None
+            kind = {"confined": "quasi-3-D coarse, spreading", "confined_paper": "quasi-3-D 1500 / 19,500, confined"}.get(
+                kind, kind.replace("q2d_", "quasi-2-D, "))
+            if part:
+                kind = kind.replace("spreading", "confined")
+            rows.append(f"| {kind} | {alpha} | {low} | {high} | {'-' if late is None else format(late, '.2g')} | {'-' if g is None else format(g, '.3g')} | {m.get('max_speed_after_min', 0):.1f} | "
+                        f"{'yes, ' + format(m['t_end_s'], '.1f') + ' s' if m.get('came_to_rest') else 'no'} | "
+                        f"{'-' if mouth is None else format(mouth, '.2f')} | "
+                        f"{'-' if m.get('runout_s') is None else format(m['runout_s'] - MOUTH, '.1f')} | "
+                        + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def figure(out_root: Path, path: Path) -> None:
+    """Kinetic energy against time of the quasi-2-D free fields, one panel per level."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    levels = sorted({int(f.name.split("_")[1]) for f in out_root.glob("q2d_*_a*") if (f / "monitor.csv").exists()})
+    fig, axes = plt.subplots(1, len(levels), figsize=(5 * len(levels), 3.6), sharey=True, squeeze=False)
+    for ax, level in zip(axes[0], levels):
+        for folder in sorted(out_root.glob(f"q2d_{level}_a*"), key=lambda f: float(f.name.split("_a")[1])):
+            if (folder / "monitor.csv").exists():
+                t, ke, _ = energy_history(folder)
+                ax.semilogy(t, ke, lw=1, label=f"alpha = {folder.name.split('_a')[1]}")
+        ax.set_title(f"quasi-2-D free field, {level} particles")
+        ax.set_xlabel("t (s)")
+        ax.set_xlim(5, 30)
+        ax.set_ylim(1e2, 2e6)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("kinetic energy (J, monitor.csv)")
+    axes[0][-1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--alphas", type=float, nargs="+", default=[0.0, 0.1, 0.5, 1.0])
@@ -125,7 +187,28 @@ def main(argv=None):
     ap.add_argument("--confined", action="store_true", help="the confined quasi-3-D free field (coarse) instead")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "shock_capturing")
     ap.add_argument("--stoker", action="store_true", help="Stoker's wet-bed dam break at each alpha instead")
+    ap.add_argument("--confined-paper", action="store_true",
+                    help="the confined quasi-3-D free field alone at the paper's counts instead")
+    ap.add_argument("--figure", action="store_true", help="docs/img/shock_capturing_ke.png from the runs in --out")
+    ap.add_argument("--table", action="store_true", help="print the markdown tables from the results file")
+    ap.add_argument("--remeasure", action="store_true", help="measure the finished runs in --out again")
     args = ap.parse_args(argv)
+    if args.figure:
+        figure(args.out, ROOT / "docs" / "img" / "shock_capturing_ke.png")
+        return
+    if args.table:
+        print(table(json.loads(RESULTS.read_text())))
+        return
+    if args.remeasure:
+        old = json.loads(RESULTS.read_text())
+        for name, r in old["runs"].items():
+            folder = args.out / name
+            if "error" not in r and (folder / "summary.json").exists():
+                r.update(measures(folder))
+                if (folder / "free_field" / "summary.json").exists():
+                    r["free_field"] = measures(folder / "free_field")
+        RESULTS.write_text(json.dumps(old, indent=1) + "\n")
+        return
     if args.stoker:
         old = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
         old["stoker"] = stoker_table(args.alphas)
@@ -134,6 +217,11 @@ def main(argv=None):
         return
     for alpha in args.alphas:
         av = [f"numerics.artificial_viscosity={alpha}"] if alpha > 0 else []
+        if args.confined_paper:
+            r = run(f"confined_paper_a{alpha:g}", CONFINED_PAPER + COMMON + av, args.out)
+            merge([r])
+            print(json.dumps(r)[:400], flush=True)
+            continue
         if args.confined:
             r = run(f"confined_a{alpha:g}", CONFINED + ["monitor.animation=.false.", "numerics.threads=1"] + av,
                     args.out)
