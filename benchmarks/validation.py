@@ -9,7 +9,7 @@ with Table 1's values; and the calibrations of docs/validation.md.
 under 'hungr' and 'printed'.  Every case is run REPLICAS times with the particle spacing
 changed by 0, +-1 %, +-2 % (the USGS flow is chaotic, docs/calibrate.md), and the table
 gives the mean and the standard deviation over those runs.  The lab scenes run as shipped
-(800 particles, B = 4) to t = 1.0 s, the last observation.  The USGS observations all lie in
+(3200 particles, B = 4) to t = 1.0 s, the last observation.  The USGS observations all lie in
 the channel (gauges at 2, 32, 66 m and the mouth), so the USGS case runs the channel phase of
 inputs/usgs_flume.nml (quasi-2-D, B = B_channel = 10, as the scene's run up to the hand-over)
 at the paper's count, about 1500 particles (spacing 0.003125 m: 1504).
@@ -53,8 +53,8 @@ CHANNEL_PHASE = ["scene.dims=1", "scene.handover=.false.", "boundaries.periodic_
                  "monitor.barrier_lines=0.0"]
 LAB = ["scene.t_end=1.0", "output.times=0.5, 1.0"]
 CASES = {  # name: (scene, --set list, forms, base spacing)
-    "lab water": ("inputs/lab_water.nml", LAB, (None,), 0.01),
-    "lab sand": ("inputs/lab_sand.nml", LAB, FORMS, 0.01),
+    "lab water": ("inputs/lab_water.nml", LAB, (None,), 0.005),   # the shipped 3200 particles
+    "lab sand": ("inputs/lab_sand.nml", LAB, FORMS, 0.005),
     "USGS flume": ("inputs/usgs_flume.nml", CHANNEL_PHASE, FORMS, USGS_SPACING),
 }
 
@@ -252,13 +252,12 @@ Written by `python benchmarks/validation.py runs` and `... calibrate` (runs on c
 the turbulence key is set per run, so the scene files' choice does not enter).
 Table 1's values throughout (SCENES.md); each model value is the mean ± standard deviation
 of 5 runs with the particle spacing changed by 0, ±1 %, ±2 % (the flow is chaotic: see the
-noise column of the calibrations). The lab scenes run at spacing 0.01 m (800 particles, {lab_particles} in the
-ensemble, quasi-3-D, B = 4; the shipped scenes now use 0.005 m, 3200 particles, where the fronts
-lie 0.14-0.26 m further and the sand spreads 0.05 m more: "Laboratory scenes: resolution" below) to t = 1 s; the USGS case runs the channel phase of `inputs/usgs_flume.nml`
+noise column of the calibrations). The lab scenes run as shipped, at spacing 0.005 m (3200 particles, {lab_particles} in the
+ensemble, quasi-3-D, B = 4; at 6498 particles the fronts at 1 s lie within 3 % and the water's spread too, while the water's front
+at 0.5 s and the sand's spread still grow by 16 % and 24 %: "Laboratory scenes: resolution" in "Barrier loads") to t = 1 s; the USGS case runs the channel phase of `inputs/usgs_flume.nml`
 (quasi-2-D, B = 10, as the scene's run up to the hand-over; every USGS observation lies in
-the channel) at the paper's count of about 1500 particles (1504, {usgs_particles} in the ensemble). Resolution: the paper's
-count (USGS) and the lab scenes' former spacing; the converged resolution of the barrier-loads
-study was not known when these were run. "Hungr" is `&material turbulence =
+the channel) at the paper's count of about 1500 particles (1504, {usgs_particles} in the ensemble), where the mouth arrival
+agrees with the 2x and 4x levels of "Barrier loads" within 0.1 s (9.01, 8.94, 8.91 s). "Hungr" is `&material turbulence =
 'hungr'`, the turbulent deceleration `g |U|^2/(xi h)`; "printed" is eq. 26 as printed,
 `g_n |U|^2/xi` (docs/physics.md). Water is viscous and has no turbulent term. Misfit `J` as
 in `dasph calibrate`: the RMS of (model - observed)/observed over the scene's observations.
