@@ -136,6 +136,11 @@ def test_energy_regrowth_flags_a_stopped_mass_that_surges_and_nothing_else():
     small = ke + 1.5e4 * np.exp(-((t - 14.0) / 0.3) ** 2) + 1e4
     assert dg.energy_regrowth(t, small, speed) is None     # 1e4 -> 2.5e4: 2.5-fold, below 3
     assert dg.energy_regrowth(t, surged, speed, rest_fraction=1e-3) is None  # never below 0.1 % of the peak
+    # a last flicker of a deposit at rest, 20-fold but at 1e-8 of the peak, is not counted
+    flicker = np.where(t < 12.0, ke, 1e-3) + np.where(t > 15.0, 2e-2, 0.0)
+    assert dg.energy_regrowth(t, flicker, speed) is None
+    unfloored = dg.energy_regrowth(t, flicker, speed, floor=0.0)   # what the floor leaves out
+    assert unfloored is not None and unfloored["growth"] > 20 and unfloored["kinetic_high"] < 1e-7 * ke.max()
 
 
 def _poly6_2d(r, l):

@@ -76,12 +76,14 @@ def design_load(t, values, window, t0=0.0) -> tuple[float, float]:
     return float(m[k]), float(np.asarray(t)[k])
 
 
-def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.1, factor=3.0) -> dict | None:
+def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.1, factor=3.0, floor=1e-4) -> dict | None:
     """A surge of a mass that had nearly stopped: after the kinetic energy has fallen below
     rest_fraction of its peak, the largest later rise over the lowest value before it.  With
     no new release nothing supplies energy to a stopping deposit on a gentle slope, so a rise by
     more than `factor` is a numerical surge (a bore through a stopped deposit without shock
-    capturing lets particles interpenetrate; docs/validation.md, "Late surges").  Returns
+    capturing lets particles interpenetrate; docs/validation.md, "Late surges").  A rise that
+    stays below floor of the peak (a deposit's last flicker, millijoules against megajoules)
+    is not counted.  Returns
     {t_low, kinetic_low, t_high, kinetic_high, growth, max_speed} when the rise exceeds factor,
     else None."""
     t, ke, vmax = (np.asarray(a, float) for a in (t, kinetic, max_speed))
@@ -93,7 +95,7 @@ def energy_regrowth(t, kinetic, max_speed, rest_fraction=0.1, factor=3.0) -> dic
         return None
     tail = ke[low[0]:]
     running_low = np.minimum.accumulate(tail)
-    growth = tail / np.maximum(running_low, 1e-300)
+    growth = np.where(tail >= floor * ke[ip], tail / np.maximum(running_low, 1e-300), 0.0)
     j = int(np.argmax(growth))
     if growth[j] <= factor:
         return None
