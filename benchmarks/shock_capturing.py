@@ -216,7 +216,7 @@ def main(argv=None):
         RESULTS.write_text(json.dumps(old, indent=1) + "\n")
         return
     for alpha in args.alphas:
-        av = [f"numerics.artificial_viscosity={alpha}"] if alpha > 0 else []
+        av = [f"numerics.artificial_viscosity={alpha}"]  # 0 too: the scene itself sets 0.5
         if args.confined_paper:
             r = run(f"confined_paper_a{alpha:g}", CONFINED_PAPER + COMMON + av, args.out)
             merge([r])

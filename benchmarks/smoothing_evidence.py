@@ -175,7 +175,10 @@ def usgs(mode):
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_scene(load_scene(ROOT / "inputs" / "usgs_flume.nml",
-                                   [f"numerics.smoothing='{mode}'", "numerics.threads=1"]),
+                                   [f"numerics.smoothing='{mode}'", "numerics.threads=1",
+                                    # both modes without the scene's shock capturing, which has no
+                                    # per-particle form: the comparison is of the smoothing length alone
+                                    "numerics.artificial_viscosity=0.0"]),
                         Path(tmp) / "run", progress=False, log=lambda *a: None)
         return usgs_fields(res.summary, time.perf_counter() - t0)
 

@@ -286,7 +286,8 @@ def test_the_usgs_head_box_with_per_particle_lengths_and_earth_pressure_drains_s
     wall: 10.6 m deep, -29.6 m/s, smoothing lengths down to 5 mm, 2955 steps."""
     sc = load_scene(ROOT / "inputs" / "usgs_flume.nml",
                     ["numerics.smoothing='particle'", "numerics.threads=1", "boundaries.gate=.false.",
-                     "release.spacing=0.00625"])
+                     "release.spacing=0.00625",
+                     "numerics.artificial_viscosity=0.0"])  # the scene's shock capturing has no per-particle form
     sim = Simulation(sc)
     assert sim.dims == 1 and "earth_pressure" in sim.active
     h0 = sim.p.h[: sim.p.n_fluid].max()
