@@ -484,11 +484,18 @@ class Simulation:
         """Particles whose signal speed |U| + sqrt(k g_n h) alone needs a step below dt_min
         (all of them if a term's own limit is the cause)."""
         p, nf = self.p, self.p.n_fluid
-        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
         with np.errstate(invalid="ignore"):
-            c = np.hypot(p.u[:nf], p.v[:nf]) + np.sqrt(k * np.maximum(self.gn, 0.0) * p.h[:nf])
+            c = np.hypot(p.u[:nf], p.v[:nf]) + self.wave_speed()
         idx = np.flatnonzero(~(self.cfl * self.kernel.hs / c >= self.dt_min))
         return self._particle_state(idx if len(idx) else np.arange(nf), self.dt_min)
+
+    def wave_speed(self) -> np.ndarray:
+        """sqrt(k g_n h) of the fluid particles with k = max(k_x, k_y, 1) (m/s): the signal
+        speed of the step limit and of the artificial viscosity."""
+        p, nf = self.p, self.p.n_fluid
+        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(k * np.maximum(self.gn, 0.0) * p.h[:nf])
 
     def _particle_state(self, idx, dt):
         p = self.p

@@ -288,12 +288,6 @@ class ArtificialViscosity(Term):
             self.gn_ghost = self.g * cos_t
         self.h_all, self.c_all = np.zeros(0), np.zeros(0)
 
-    def fluid_wave_speed(self, sim) -> np.ndarray:
-        """c = sqrt(k g_n h) of the fluid particles, k = max(k_x, k_y, 1) (m/s)."""
-        p, nf = sim.p, sim.p.n_fluid
-        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
-        return np.sqrt(np.maximum(k * sim.gn * p.h[:nf], 0.0))
-
     def drive(self, sim, dt):
         p = sim.p
         nf, n, m = p.n_fluid, p.n, sim.n_all
@@ -301,7 +295,7 @@ class ArtificialViscosity(Term):
             self.h_all, self.c_all = np.zeros(int(1.5 * m) + 16), np.zeros(int(1.5 * m) + 16)
         h, c = self.h_all[:m], self.c_all[:m]
         h[:n] = p.h[:n]
-        c[:nf] = self.fluid_wave_speed(sim)
+        c[:nf] = sim.wave_speed()
         c[nf:n] = np.sqrt(np.maximum(self.gn_ghost * p.h[nf:n], 0.0))
         for t in sim._hooks["copies"]:  # periodic copies: their source's depth and wave speed
             src = np.abs(t.src[: m - n]) - 1
@@ -315,7 +309,7 @@ class ArtificialViscosity(Term):
         """The viscous limit 0.125 l^2 / nu with the artificial viscosity's
         nu = alpha c l / 2 (its continuum limit in 1-D, docs/physics.md; smaller in 2-D):
         0.25 l / (alpha c_max); at cfl = 0.1 it binds only above alpha = 2.5."""
-        c = self.fluid_wave_speed(sim)
+        c = sim.wave_speed()
         c_max = float(c.max()) if len(c) else 0.0
         return math.inf if c_max <= 0.0 else 0.25 * sim.min_length() / (self.alpha * c_max)
 
