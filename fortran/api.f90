@@ -79,7 +79,7 @@ end subroutine build_strips
 
 ! The pair sums straight from the cells (no neighbour list): nt targets among the n binned
 ! particles; status -2 when the cells are too small for the support.
-subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, &
+subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, &
                      cell_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
@@ -87,12 +87,12 @@ subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_membe
   use kernel_sums, only: pair_sums_impl => pair_sums
   implicit none
   integer(c_int), intent(in) :: nt, n, ncell, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
-  real(c_double), intent(in) :: xs(n), ys(n), cs, u(n), v(n), vol(n), hs
-  integer(c_int), intent(in) :: cell_of(n), cell_members(n), place(n), cell_start(ncell), strip_first(nstrip + 1)
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), hs
+  integer(c_int), intent(in) :: cell_of(n), cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
   integer(c_int), intent(out) :: status
-  call pair_sums_impl(nt, n, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, cell_start, u, v, vol, &
+  call pair_sums_impl(nt, n, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
                       make_kernel(family, dims, hs), nstrip, strip_first, with_velocity /= 0, &
                       with_viscous /= 0, nts, ntl, h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
 end subroutine pair_sums

@@ -45,33 +45,42 @@ contains
   !> -V_i grad_i W_ij in the gradient, V_i (U_j - U_i) grad_i W_ij in S (both signs flip)
   !> and -V_i (U_j - U_i) lap W_ij in L.
   !> The sums come straight from the cells, with no neighbour list: every particle t, in
-  !> cell order, takes the candidates after it in the rows of its searched block
-  !> (binning::stencil_ranges, the owned half), each pair once, added to both.  Copies of
-  !> the positions, volumes and velocities in cell order make each row a contiguous
-  !> range, so the candidate loop runs as SIMD lanes with plain loads and stores
-  !> (measured against the sweep over owned-pair lists it replaced, whose gathers and
-  !> scatters cost as much as the arithmetic: search + sums 18.4 -> 9-10 ms at 1e5 in
-  !> 2-D); candidates beyond the support weigh exactly zero.  status = -2 when the cells
-  !> are smaller than support / cells_per_support (the block would not fit the ranges),
-  !> else 0.
-  subroutine pair_sums(nt, n, xs, ys, cell_of, cell_members, place, cs, ncx, ncy, cell_start, &
+  !> cell order, takes the candidates after it in the rows of its searched block (the
+  !> owned half of binning::stencil_ranges' block, each row clipped to the support's
+  !> disc around t), each pair once, added to both.  Copies of the positions, volumes and
+  !> velocities in cell order make each row a contiguous range, so the candidate loop
+  !> runs as SIMD lanes with plain loads and stores (measured against the sweep over
+  !> owned-pair lists it replaced, whose gathers and scatters cost as much as the
+  !> arithmetic: search + sums 18.4 -> 9-10 ms at 1e5 in 2-D); candidates beyond the
+  !> support weigh exactly zero.  status = -2 when the cells are smaller than
+  !> support / cells_per_support (the block would not fit the ranges), else 0.
+  subroutine pair_sums(nt, n, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, &
                        u, v, vol, kern, nstrip, strip_first, with_velocity, with_viscous, nts, ntl, &
                        h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip, nts, ntl
-    real(dp), intent(in) :: xs(n), ys(n), cs, u(n), v(n), vol(n)
-    integer(ip), intent(in) :: cell_of(n), cell_members(n), place(n), cell_start(ncx * ncy + 1)
+    real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n)
+    integer(ip), intent(in) :: cell_of(n), cell_members(n), cell_start(ncx * ncy + 1)
     integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous
     real(dp), intent(out) :: h(nt), dhdx(nt), dhdy(nt)
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip), intent(out) :: status
-    integer, parameter :: lanes = 8  ! one 512-bit vector of reals
+    ! Reals per step of the candidate loop: one 256-bit vector (AVX2).  8 lanes, as on the
+    ! AVX-512 machine of the previous rounds, took 14.6 against 12.4 ms at 1e5 in 2-D on
+    ! this AVX2 one (rows of about 11 candidates padded to 16 lanes, in two vectors).
+    integer, parameter :: lanes = 4
+    ! Each strip is followed by `pad` padding entries in the work arrays, so that the lanes
+    ! of a row's last vector that lie past the row (read and written back unchanged: they
+    ! weigh zero) stay within the strip and its padding, which no thread of the same
+    ! colour writes: the stores need no mask (AVX2 has no cheap masked store, and gcc
+    ! left the loop scalar for the conditional ones).
+    integer, parameter :: pad = lanes - 1
     ! padding positions: far from every particle (their squares stay finite), zero volume
     real(dp), parameter :: far = 1.0e150_dp
-    integer(ip) :: i, k, b, reach
+    integer(ip) :: i, k, b, s, p, m, reach
     integer(lp) :: work
-    real(dp) :: w0, q
+    real(dp) :: w0, q, inv_cs, radius
     logical :: moving
 
     status = 0
@@ -82,46 +91,59 @@ contains
       return
     end if
     moving = with_velocity .or. with_viscous
-    call reserve(xc, n + lanes); call reserve(yc, n + lanes); call reserve(vc, n + lanes)
-    call reserve(hc, n); call reserve(gxc, n); call reserve(gyc, n)
+    ! the support in cells, and the binning's scale from metres to cells
+    inv_cs = 1.0_dp / cs
+    radius = kern%support * inv_cs
+    m = n + nstrip * pad
+    call reserve(xc, m); call reserve(yc, m); call reserve(vc, m)
+    call reserve(hc, m); call reserve(gxc, m); call reserve(gyc, m)
     if (moving) then
-      call reserve(uc, n + lanes); call reserve(wc, n + lanes)
+      call reserve(uc, m); call reserve(wc, m)
     end if
     if (with_velocity) then
-      call reserve(sxxc, n); call reserve(sxyc, n); call reserve(syxc, n); call reserve(syyc, n)
+      call reserve(sxxc, m); call reserve(sxyc, m); call reserve(syxc, m); call reserve(syyc, m)
     end if
     if (with_viscous) then
-      call reserve(luc, n); call reserve(lvc, n)
+      call reserve(luc, m); call reserve(lvc, m)
     end if
     w0 = depth_weight(kern, 0.0_dp)
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(b)
-    do k = 1, n
-      b = cell_members(k)
-      xc(k) = xs(k)
-      yc(k) = ys(k)
-      vc(k) = vol(b)
-      hc(k) = vol(b) * w0
-      gxc(k) = 0.0_dp
-      gyc(k) = 0.0_dp
-      if (moving) then
-        uc(k) = u(b)
-        wc(k) = v(b)
-      end if
+    ! strip s's particles at k + (s - 1) pad, its padding after them
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k, b, p)
+    do s = 1, nstrip
+      do k = strip_first(s), strip_first(s + 1) - 1
+        b = cell_members(k)
+        p = k + (s - 1) * pad
+        xc(p) = xs(k)
+        yc(p) = ys(k)
+        vc(p) = vol(b)
+        hc(p) = vol(b) * w0
+        if (moving) then
+          uc(p) = u(b)
+          wc(p) = v(b)
+        end if
+      end do
+      do p = strip_first(s + 1) + (s - 1) * pad, strip_first(s + 1) + s * pad - 1
+        xc(p) = far
+        yc(p) = far
+        vc(p) = 0.0_dp
+        hc(p) = 0.0_dp
+        if (moving) then
+          uc(p) = 0.0_dp
+          wc(p) = 0.0_dp
+        end if
+      end do
+      p = strip_first(s) + (s - 1) * pad
+      k = strip_first(s + 1) + s * pad - 1
+      gxc(p:k) = 0.0_dp
+      gyc(p:k) = 0.0_dp
       if (with_velocity) then
-        sxxc(k) = 0.0_dp; sxyc(k) = 0.0_dp; syxc(k) = 0.0_dp; syyc(k) = 0.0_dp
+        sxxc(p:k) = 0.0_dp; sxyc(p:k) = 0.0_dp; syxc(p:k) = 0.0_dp; syyc(p:k) = 0.0_dp
       end if
       if (with_viscous) then
-        luc(k) = 0.0_dp; lvc(k) = 0.0_dp
+        luc(p:k) = 0.0_dp; lvc(p:k) = 0.0_dp
       end if
     end do
     !$omp end parallel do
-    xc(n + 1:n + lanes) = far
-    yc(n + 1:n + lanes) = far
-    vc(n + 1:n + lanes) = 0.0_dp
-    if (moving) then
-      uc(n + 1:n + lanes) = 0.0_dp
-      wc(n + 1:n + lanes) = 0.0_dp
-    end if
     ! owned pairs, roughly (particles times the mean number of particles in half a
     ! support, from the mean occupancy of the cells), for the thread threshold
     q = kern%support / cs
@@ -137,18 +159,22 @@ contains
     else
       call cell_sweep_depth()
     end if
-    !$omp parallel do schedule(static) if(nt >= min_pointwise) private(k)
-    do i = 1, nt
-      k = place(i)
-      h(i) = hc(k)
-      dhdx(i) = gxc(k)
-      dhdy(i) = gyc(k)
-      if (with_velocity) then
-        gxx(i) = sxxc(k); gxy(i) = sxyc(k); gyx(i) = syxc(k); gyy(i) = syyc(k)
-      end if
-      if (with_viscous) then
-        lu(i) = luc(k); lv(i) = lvc(k)
-      end if
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k, i, p)
+    do s = 1, nstrip
+      do k = strip_first(s), strip_first(s + 1) - 1
+        i = cell_members(k)
+        if (i > nt) cycle
+        p = k + (s - 1) * pad
+        h(i) = hc(p)
+        dhdx(i) = gxc(p)
+        dhdy(i) = gyc(p)
+        if (with_velocity) then
+          gxx(i) = sxxc(p); gxy(i) = sxyc(p); gyx(i) = syxc(p); gyy(i) = syyc(p)
+        end if
+        if (with_viscous) then
+          lu(i) = luc(p); lv(i) = lvc(p)
+        end if
+      end do
     end do
     !$omp end parallel do
 

@@ -318,8 +318,8 @@ def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, veloci
         lu=lap[0], lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
         nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1, nt=nt,
         ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
-        xs=nb.xs, ys=nb.ys, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, cell_start=nb.cell_start,
-        cell_members=nb.cell_members, cell_of=nb.cell_of, place=nb.place, n=nb.n, **kern.args())
+        xs=nb.xs, ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy,
+        cell_start=nb.cell_start, cell_members=nb.cell_members, cell_of=nb.cell_of, n=nb.n, **kern.args())
     if status == -2:
         raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
 
