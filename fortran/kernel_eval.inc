@@ -73,6 +73,19 @@
     f = k%cg * (1.0_dp - q)**2 / max(r, 1.0e-30_dp * k%hs)
   end function spiky_factor
 
+  !> The spiky gradient factor from r and r^2 (as spiky_factor), with 1/r = r (1/r^2): the
+  !> division waits for r^2 only, not for the square root, so that a pair loop runs both
+  !> side by side (in the cell sweep the chain square root -> division set the pace).
+  pure elemental function spiky_factor_sq(k, r, r2) result(f)
+    type(kernel_t), intent(in) :: k
+    real(dp), intent(in) :: r, r2
+    real(dp) :: f, q, inv_r2
+
+    inv_r2 = 1.0_dp / max(r2, (1.0e-30_dp * k%hs)**2)
+    q = min(r * k%inv_hs, 1.0_dp)
+    f = k%cg * (1.0_dp - q)**2 * (r * inv_r2)
+  end function spiky_factor_sq
+
   !> Laplacian of the viscous kernel (1/m^3 in 1-D, 1/m^4 in 2-D).
   pure elemental function laplacian_weight(k, r) result(w)
     type(kernel_t), intent(in) :: k

@@ -80,8 +80,19 @@ contains
     real(dp), parameter :: far = 1.0e150_dp
     integer(ip) :: i, k, b, s, p, m, reach
     integer(lp) :: work
-    real(dp) :: w0, q, inv_cs, radius
+    real(dp) :: w0, q, inv_cs, radius, band
     logical :: moving
+    ! The half-width (cells) of the support's disc around a particle in row d above its
+    ! own, by the particle's height in its cell row in disc_bins bins: the disc's width
+    ! at the bin's top, widened by the margin (far more than the rounding of the
+    ! positions in cells), so that a row clipped to it never leaves out a pair within
+    ! the support (the candidates beyond it weigh zero); -1 where the row lies beyond.
+    ! The corners of the 7 x 7 cells lie beyond the support: 12.8 -> 10.4 vectors of
+    ! candidates per particle at 1e5 in 2-D, B = 4.
+    integer, parameter :: disc_bins = 16
+    real(dp), parameter :: margin = 1.0e-6_dp
+    real(dp) :: disc_half(0:cells_per_support, 0:disc_bins - 1)
+    integer :: d
 
     status = 0
     if (n == 0) return
@@ -94,6 +105,13 @@ contains
     ! the support in cells, and the binning's scale from metres to cells
     inv_cs = 1.0_dp / cs
     radius = kern%support * inv_cs
+    do i = 0, disc_bins - 1
+      do d = 0, cells_per_support
+        band = max(d - real(i + 1, dp) / disc_bins - margin, 0.0_dp)
+        disc_half(d, i) = merge(sqrt(max(radius * radius - band * band, 0.0_dp)) + margin, -1.0_dp, &
+                                band < radius)
+      end do
+    end do
     m = n + nstrip * pad
     call reserve(xc, m); call reserve(yc, m); call reserve(vc, m)
     call reserve(hc, m); call reserve(gxc, m); call reserve(gyc, m)
