@@ -120,6 +120,8 @@ CASES = {
                                       "need a channel mouth"),
     "Froude region inverted": ({("monitor", "froude_s_min"): 4.0, ("monitor", "froude_s_max"): 2.0}, CHANNEL,
                                "&monitor froude_s_max", "must exceed froude_s_min"),
+    "negative outline depth": ({("observations", "outline_depth"): -0.001}, BASE, "&observations outline_depth",
+                               "must be >= 0"),
     "sensor off the bed": ({("output", "sensor_s"): [10.0, 80.0]}, BASE, "&output sensor_s", "off the bed"),
     "half a Froude region without a mouth": ({("monitor", "froude_s_min"): 4.0}, BASE, "&monitor froude_s_max",
                                              "is required with the other end"),

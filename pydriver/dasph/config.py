@@ -258,6 +258,9 @@ SCHEMA: dict[str, list[Key]] = {
         _k("arrival_t", "floats", NONE, "s", "observed front arrival times at arrival_s"),
         _k("peak_depth", "floats", NONE, "m", "observed peak flow depths at arrival_s"),
         _k("mouth_t", "float", NONE, "s", "observed arrival of the front at the channel mouth"),
+        _k("outline_depth", "float", 0.001, "m", "the flow's outline, from which the model's front and spread are "
+           "measured: where the kernel-interpolated depth exceeds it (0: the outermost particle, which moves "
+           "with the resolution by up to a smoothing length)", minimum=0.0),
         _k("source", "str", "", "-", "where the observations come from"),
     ],
 }

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import brentq
 
 from . import engine
 from .analytic import DamBreak, analytic_reference, error_norm
@@ -77,19 +78,83 @@ class Sensors:
 
 
 def extent(sim) -> dict:
-    """Front position past the channel mouth and lateral spread beyond the channel
-    sides (particle positions; the flow outline adds one smoothing length)."""
+    """Front position past the channel mouth and lateral spread beyond the channel sides:
+    of the particles (front_s, front_past_mouth, spread) and of the flow's outline, the
+    contour of the kernel-interpolated depth at &observations outline_depth (outline_*),
+    which the observations are compared with."""
     sc = sim.sc
     p, nf = sim.p, sim.p.n_fluid
     mouth = channel_mouth(sc.topography)
-    out = {"t": sim.t, "front_s": float(p.x[:nf].max()), "smoothing_length": sim.kernel.hs}
+    x = p.x[:nf]
+    y = p.y[:nf] if sim.dims == 2 else np.zeros(nf)
+    out = {"t": sim.t, "front_s": float(x.max()), "smoothing_length": sim.kernel.hs}
     if mouth is not None:
         out["front_past_mouth"] = out["front_s"] - mouth
     if sim.dims == 2:  # without a mouth nothing spreads past it
-        past = p.x[:nf] > mouth if mouth is not None else np.zeros(nf, bool)
+        past = x > mouth if mouth is not None else np.zeros(nf, bool)
         half = 0.5 * sc.topography.channel_width
-        out["spread"] = float(np.abs(p.y[:nf][past]).max() - half) if past.any() else 0.0
+        out["spread"] = float(np.abs(y[past]).max() - half) if past.any() else 0.0
+    depth = sc.observations.outline_depth
+    if depth > 0:
+        out.update(outline_extent(sim, x, y, depth, mouth))
     return out
+
+
+def outline_extent(sim, x, y, depth: float, mouth) -> dict:
+    """Front and lateral spread of the contour h = depth of the fluid's kernel-interpolated
+    depth: the contour is searched near the outermost particles whose own interpolated
+    depth exceeds it, on a grid of 1/32 of the kernel's support refined by linear
+    interpolation (so it moves with the flow, not with where the last particle sits)."""
+    sc = sim.sc
+    kern = sim.point_kernel()
+    support = kern.support * (float(kern.lengths.max()) / kern.hs if kern.lengths is not None else 1.0)
+    wet = sim.depth_at(x, y) > depth
+    out = {"outline_depth": depth, "outline_front_s": None}
+    if mouth is not None:
+        out["outline_front_past_mouth"] = None
+    if sim.dims == 2:
+        out["outline_spread"] = 0.0 if mouth is not None else None
+    if not wet.any():
+        return out
+    front = _contour_edge(lambda a, b: sim.depth_at(a, b), x, y, wet, depth, support, flat=sim.dims == 1)
+    out["outline_front_s"] = front
+    if mouth is not None:
+        out["outline_front_past_mouth"] = front - mouth
+    if sim.dims == 2 and mouth is not None:
+        past = wet & (x > mouth)
+        if past.any():  # each side: the outline's largest distance from the axis past the mouth
+            sides = [_contour_edge(lambda a, b, sgn=sgn: sim.depth_at(b, sgn * a), sgn * y, x, past, depth,
+                                   support, b_min=mouth) for sgn in (1.0, -1.0) if (sgn * y[past]).max() > 0]
+            out["outline_spread"] = max(sides) - 0.5 * sc.topography.channel_width if sides else 0.0
+    return out
+
+
+def _contour_edge(depth_at, a, b, wet, depth, support, flat=False, b_min=-np.inf) -> float:
+    """Largest coordinate `a` at which depth_at(a, b) still exceeds depth, searched within one
+    support of the wet particles with the largest a (b: the other coordinate; flat: b is 0)."""
+    a_top = float(a[wet].max())
+    near = wet & (a > a_top - support)
+    step = support / 32
+    ga = np.arange(a_top - support, a_top + support + step, step)
+    if flat:
+        gb = np.zeros(1)
+    else:
+        gb = np.arange(max(b[near].min() - support, b_min), b[near].max() + support + step, step)
+    A, B = np.meshgrid(ga, gb)
+    h = depth_at(A.ravel(), B.ravel()).reshape(A.shape) - depth
+    rows = np.flatnonzero((h > 0).any(axis=1))
+    if not len(rows):
+        return a_top
+    last = np.array([np.flatnonzero(h[r] > 0)[-1] for r in rows])
+    if last.max() + 1 >= len(ga):  # still wet at the window's edge (cannot happen within one support)
+        return float(ga[-1])
+    # the crossing on each row, linearly interpolated, then solved exactly on the rows that may hold the largest
+    lin = ga[last] + step * h[rows, last] / (h[rows, last] - h[rows, last + 1])
+    edge = -np.inf
+    for r, k in zip(rows[lin >= lin.max() - step], last[lin >= lin.max() - step]):
+        along = lambda s, r=r: float(depth_at(np.array([s]), np.array([gb[r]]))[0]) - depth
+        edge = max(edge, brentq(along, ga[k], ga[k + 1], xtol=1e-6 * step))
+    return float(edge)
 
 
 def observation_table(sc: Scene, extents: list[dict]) -> list[dict]:
@@ -97,8 +162,9 @@ def observation_table(sc: Scene, extents: list[dict]) -> list[dict]:
     ob = sc.observations
     rows = []
     by_t = {round(e["t"], 6): e for e in extents}
-    for kind, times, values, key in (("front past mouth", ob.front_t, ob.front, "front_past_mouth"),
-                                     ("lateral spread", ob.spread_t, ob.spread, "spread")):
+    outline = "outline_" if ob.outline_depth > 0 else ""
+    for kind, times, values, key in (("front past mouth", ob.front_t, ob.front, outline + "front_past_mouth"),
+                                     ("lateral spread", ob.spread_t, ob.spread, outline + "spread")):
         for t, v in zip(times or [], values or []):
             e = by_t.get(round(t, 6))
             model = e.get(key) if e else None
