@@ -123,24 +123,52 @@ def _collect(out: Path, name, spacing, spacing_y) -> dict:
             "surges": surges, "rows": rows}
 
 
-LAB_SPACINGS = (0.007, 0.005, 0.0035)   # 1653, 3200 (shipped) and about 6500 particles
+LAB_SPACINGS = (0.007, 0.005, 0.0035, 0.0025)   # 1653, 3200, about 6500 and 12,800 particles
+# each scene's shipped smoothing first, then the other one (its spacings: all but the finest)
+LAB_SMOOTHING = {"lab_water": ("global", "particle"), "lab_sand": ("particle", "global")}
+LAB_TOLERANCE = 0.10  # the finest two spacings of the shipped smoothing: the barrier loads' criterion
 
 
-def lab_run(name: str, spacing: float) -> dict:
-    """A laboratory scene at one spacing: what it reports (front past the mouth, lateral spread)."""
-    out = OUT / f"{name}_{spacing:g}"
+def lab_run(name: str, spacing: float, smoothing: str) -> dict:
+    """A laboratory scene at one spacing and smoothing, to t = 1 s (its last observation): what
+    it reports (front past the mouth, lateral spread: the flow's outline, &observations
+    outline_depth)."""
+    out = OUT / f"{name}_{smoothing}_{spacing:g}"
+    sets = [f"release.spacing={spacing:g}", f"numerics.smoothing='{smoothing}'", "monitor.animation=.false.",
+            "numerics.threads=1", "scene.t_end=1.0", "output.times=0.5, 1.0"]
     args = [sys.executable, "-m", "dasph", "run", str(ROOT / "inputs" / f"{name}.nml"), "--out", str(out),
-            "--no-plots", "--set", f"release.spacing={spacing:g}", "--set", "monitor.animation=.false.",
-            "--set", "numerics.threads=1"]
+            "--no-plots"]
+    for s in sets:
+        args += ["--set", s]
     summary = out / "summary.json"
     if not (summary.exists() and json.loads(summary.read_text()).get("status") == "finished"):
         if out.exists() and "--overwrite" in _run_help():
             args.append("--overwrite")
-        print(f"barrier_loads: running {name} at {spacing:g} m", flush=True)
+        print(f"barrier_loads: running {name} at {spacing:g} m ({smoothing} smoothing)", flush=True)
         subprocess.run(args, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
     s = json.loads(summary.read_text())
-    return {"spacing": spacing, "particles": s["particles"], "wall_time_s": s["wall_time_s"],
+    final = s["extent"][-1]
+    return {"spacing": spacing, "smoothing": smoothing, "particles": s["particles"], "wall_time_s": s["wall_time_s"],
+            "particle_front": final.get("front_past_mouth"), "particle_spread": final.get("spread"),
             "observations": [{k: r[k] for k in ("t", "quantity", "observed", "model")} for r in s["observations"]]}
+
+
+def lab_runs(name: str) -> list[dict]:
+    shipped, other = LAB_SMOOTHING[name]
+    return [lab_run(name, ds, shipped) for ds in LAB_SPACINGS] + [lab_run(name, ds, other) for ds in LAB_SPACINGS[:-1]]
+
+
+def lab_converged(runs: list[dict]) -> list[dict]:
+    """Relative change of each reported quantity between the finest two spacings of the
+    shipped smoothing."""
+    mine = [r for r in runs if r["smoothing"] == runs[0]["smoothing"]]
+    a, b = mine[-2], mine[-1]
+    out = []
+    for oa, ob in zip(a["observations"], b["observations"]):
+        diff = (ob["model"] - oa["model"]) / abs(oa["model"]) if oa["model"] else math.nan
+        out.append({"quantity": f"{oa['quantity']} at {oa['t']:g} s", "coarser": oa["model"], "finer": ob["model"],
+                    "difference": diff, "holds": bool(np.isfinite(diff) and abs(diff) < LAB_TOLERANCE)})
+    return out
 
 
 def converged_check(a: dict, b: dict, key: str, tol=0.10, floor=0.10) -> list[dict]:
@@ -170,6 +198,10 @@ def ensemble_stats(members: list[dict], key: str) -> list[dict]:
                     "min": float(np.nanmin(v[:, k])), "max": float(np.nanmax(v[:, k])), "loaded": loaded,
                     "holds": (not loaded) or (np.isfinite(cv) and cv < 0.15)})
     return out
+
+
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
 
 
 def _fmt(x, digits=3):
@@ -284,20 +316,31 @@ def markdown(res: dict) -> str:
         lines += ["### Convergence", "", "**Not yet measured** (`python benchmarks/barrier_loads.py --part "
                   "convergence`: the paper's counts, 2x and 4x in the quasi-3-D phase).", ""]
     lab = res.get("lab")
-    if lab:
+    if lab and "smoothing" in next(iter(lab.values()))[0]:
         lines += ["### Laboratory scenes: resolution", "",
-                  "What each laboratory scene reports (front past the mouth and lateral spread beyond each "
-                  "channel side, m) at three particle spacings; the shipped scene's spacing is marked *.", ""]
+                  "What each laboratory scene reports (front past the mouth and lateral spread beyond each channel "
+                  "side, m: the flow's outline, where the kernel-interpolated depth exceeds `&observations "
+                  "outline_depth` = 1 mm) at four particle spacings under the scene's smoothing and at three under "
+                  "the other one; the shipped spacing is marked *. The outermost particle's position (last two "
+                  "columns) is not what is compared: it lies up to a smoothing length inside the outline and moves "
+                  "with the resolution.", ""]
         for name, runs in lab.items():
             obs = runs[0]["observations"]
-            lines += [f"| {name}: spacing (m) | particles | " + " | ".join(
-                f"{o['quantity']} at {o['t']:g} s" for o in obs) + " | wall (s) |",
-                "|---|---|" + "---|" * (len(obs) + 1)]
+            lines += [f"| {name}: smoothing, spacing (m) | particles | " + " | ".join(
+                f"{o['quantity']} at {o['t']:g} s" for o in obs) + " | outermost particle: front, spread at 1 s | wall (s) |",
+                "|---|---|" + "---|" * (len(obs) + 2)]
             for r in runs:
-                mark = "*" if r["spacing"] == res.get("lab_default", {}).get(name) else ""
+                shipped = r["spacing"] == res.get("lab_default", {}).get(name) and r["smoothing"] == runs[0]["smoothing"]
+                mark = "*" if shipped else ""
                 cells = " | ".join("-" if o["model"] is None else f"{o['model']:.3f}" for o in r["observations"])
-                lines.append(f"| {r['spacing']:g}{mark} | {r['particles']} | {cells} | {r['wall_time_s']:.0f} |")
-            lines += ["| observed | | " + " | ".join(f"{o['observed']:.3f}" for o in obs) + " | |", ""]
+                part = f"{_num(r.get('particle_front'))}, {_num(r.get('particle_spread'))}"
+                lines.append(f"| {r['smoothing']}, {r['spacing']:g}{mark} | {r['particles']} | {cells} | {part} | "
+                             f"{r['wall_time_s']:.0f} |")
+            lines += ["| observed | | " + " | ".join(f"{o['observed']:.3f}" for o in obs) + " | | |", ""]
+            conv = lab_converged(runs)
+            lines += [f"{name}, {runs[0]['smoothing']} smoothing, finest two spacings: " + "; ".join(
+                f"{c['quantity']} {c['difference']:+.1%}" for c in conv) +
+                f" (criterion: below {LAB_TOLERANCE:.0%}: {'holds' if all(c['holds'] for c in conv) else 'fails'}).", ""]
     return "\n".join(lines)
 
 
@@ -377,7 +420,7 @@ def main(argv=None):
             res["ensemble"] = {"factors": factors, "members": members,
                                "stats": {k: ensemble_stats(members, k) for k in ("F3d", "Ffree", "Ffree_2d", "ratio")}}
         if a.part in ("lab", "all"):
-            res["lab"] = {name: [lab_run(name, ds) for ds in LAB_SPACINGS] for name in ("lab_water", "lab_sand")}
+            res["lab"] = {name: lab_runs(name) for name in LAB_SMOOTHING}
         # merge into the file as it is now, so that parts run at the same time in two processes
         # (one per core) each keep the other's results
         parts = {"convergence": ("convergence", "converged", "consistency"), "ensemble": ("ensemble",),

@@ -9,7 +9,7 @@ with Table 1's values; and the calibrations of docs/validation.md.
 under 'hungr' and 'printed'.  Every case is run REPLICAS times with the particle spacing
 changed by 0, +-1 %, +-2 % (the USGS flow is chaotic, docs/calibrate.md), and the table
 gives the mean and the standard deviation over those runs.  The lab scenes run as shipped
-(3200 particles, B = 4) to t = 1.0 s, the last observation.  The USGS observations all lie in
+(their spacing and smoothing, B = 4) to t = 1.0 s, the last observation.  The USGS observations all lie in
 the channel (gauges at 2, 32, 66 m and the mouth), so the USGS case runs the channel phase of
 inputs/usgs_flume.nml (quasi-2-D, B = B_channel = 10, as the scene's run up to the hand-over)
 at the paper's count, about 1500 particles (spacing 0.003125 m: 1504).
@@ -52,9 +52,9 @@ CHANNEL_PHASE = ["scene.dims=1", "scene.handover=.false.", "boundaries.periodic_
                  "scene.t_end=25.0", "output.times=25.0", "monitor.free_field=.false.", "monitor.animation=.false.",
                  "monitor.barrier_lines=0.0"]
 LAB = ["scene.t_end=1.0", "output.times=0.5, 1.0"]
-CASES = {  # name: (scene, --set list, forms, base spacing)
-    "lab water": ("inputs/lab_water.nml", LAB, (None,), 0.005),   # the shipped 3200 particles
-    "lab sand": ("inputs/lab_sand.nml", LAB, FORMS, 0.005),
+CASES = {  # name: (scene, --set list, forms, base spacing; None: the scene's own, shown converged)
+    "lab water": ("inputs/lab_water.nml", LAB, (None,), None),
+    "lab sand": ("inputs/lab_sand.nml", LAB, FORMS, None),
     "USGS flume": ("inputs/usgs_flume.nml", CHANNEL_PHASE, FORMS, USGS_SPACING),
 }
 
@@ -62,6 +62,7 @@ CASES = {  # name: (scene, --set list, forms, base spacing)
 def one_run(task):
     name, form, factor = task
     path, sets, _, spacing = CASES[name]
+    spacing = spacing or load_scene(ROOT / path).release.spacing
     sets = [*sets, f"release.spacing={spacing * factor!r}", "numerics.threads=1", "output.plots=.false."]
     if form is not None:
         sets.append(f"material.turbulence='{form}'")
@@ -216,6 +217,7 @@ def write_doc(data):
     text = DOC.read_text() if DOC.exists() else "# Validation\n"
     body = SECTION.format(commit=data["commit"], table=table(data), calibrations=calibration_table(),
                           usgs_particles=_counts(data, "USGS flume"), lab_particles=_counts(data, "lab sand"),
+                          lab_water_particles=_counts(data, "lab water"),
                           notes=_notes(data), choice=_choice(data))
     pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
     text = pattern.sub(lambda _: body, text) if pattern.search(text) else text.rstrip("\n") + "\n\n" + body
@@ -252,9 +254,11 @@ Written by `python benchmarks/validation.py runs` and `... calibrate` (runs on c
 the turbulence key is set per run, so the scene files' choice does not enter).
 Table 1's values throughout (SCENES.md); each model value is the mean ± standard deviation
 of 5 runs with the particle spacing changed by 0, ±1 %, ±2 % (the flow is chaotic: see the
-noise column of the calibrations). The lab scenes run as shipped, at spacing 0.005 m (3200 particles, {lab_particles} in the
-ensemble, quasi-3-D, B = 4; at 6498 particles the fronts at 1 s lie within 3 % and the water's spread too, while the water's front
-at 0.5 s and the sand's spread still grow by 16 % and 24 %: "Laboratory scenes: resolution" in "Barrier loads") to t = 1 s; the USGS case runs the channel phase of `inputs/usgs_flume.nml`
+noise column of the calibrations). The lab scenes run as shipped (quasi-3-D, B = 4) to t = 1 s, at the
+resolution shown converged in "Laboratory scenes: resolution" (in "Barrier loads"): the water at 0.0035 m
+({lab_water_particles} particles in the ensemble) with one global smoothing length, the sand at 0.005 m
+({lab_particles}) with one length per particle; their fronts and spreads are the flow's outline
+(`&observations outline_depth`, 1 mm; docs/physics.md, "Diagnostics"). The USGS case runs the channel phase of `inputs/usgs_flume.nml`
 (quasi-2-D, B = 10, as the scene's run up to the hand-over; every USGS observation lies in
 the channel) at the paper's count of about 1500 particles (1504, {usgs_particles} in the ensemble), where the mouth arrival
 agrees with the 2x and 4x levels of "Barrier loads" within 0.1 s (9.01, 8.94, 8.91 s). "Hungr" is `&material turbulence =

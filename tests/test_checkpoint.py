@@ -24,6 +24,8 @@ USGS = ["release.spacing=0.02", "release.spacing_y=0.5", "scene.t_end=16.0", "ou
         "monitor.animation=.false.", "output.plots=.false.", "numerics.threads=1"]
 LAB = ["numerics.threads=1", "scene.t_end=4.0", "output.times=0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5",
        "output.plots=.false."]
+# the signalled run: long enough to be stopped in flight (the scene's former 3200 particles, not its 6498)
+LAB_SIGNAL = ["release.spacing=0.005", *LAB]
 
 
 def quiet(*args):
@@ -172,14 +174,14 @@ def wait_for(path: Path, proc, timeout=60.0):
 @pytest.fixture(scope="module")
 def lab_reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("lab_ref")
-    run_scene(load_scene(INPUTS / "lab_water.nml", LAB), out, progress=False, log=quiet)
+    run_scene(load_scene(INPUTS / "lab_water.nml", LAB_SIGNAL), out, progress=False, log=quiet)
     return out
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_run_cleanly_and_the_resumed_run_matches(tmp_path, lab_reference, signum):
     out = tmp_path / "run"
-    proc = start([str(INPUTS / "lab_water.nml"), "--out", str(out), *[a for s in LAB for a in ("--set", s)]], out)
+    proc = start([str(INPUTS / "lab_water.nml"), "--out", str(out), *[a for s in LAB_SIGNAL for a in ("--set", s)]], out)
     wait_for(out / "snapshots" / "0001.npz", proc)
     proc.send_signal(signum)
     stdout, stderr = proc.communicate(timeout=60)

@@ -140,7 +140,7 @@ def test_the_depth_field_holds_the_volume(cloud):
 
 def _lab(threads, *extra):
     sc = load_scene(ROOT / "inputs" / "lab_water.nml",
-                    ["numerics.smoothing='particle'", f"numerics.threads={threads}", "scene.t_end=0.2",
+                    ["release.spacing=0.005", "numerics.smoothing='particle'", f"numerics.threads={threads}", "scene.t_end=0.2",
                      "output.times=0.1", "boundaries.settle_time=0.05", *extra])
     engine.set_threads(threads)
     return sc
