@@ -113,16 +113,16 @@ contains
       end do
     end do
     m = n + nstrip * pad
-    call reserve(xc, m); call reserve(yc, m); call reserve(vc, m)
-    call reserve(hc, m); call reserve(gxc, m); call reserve(gyc, m)
+    call reserve(xc, m, 0); call reserve(yc, m, 1); call reserve(vc, m, 2)
+    call reserve(hc, m, 3); call reserve(gxc, m, 4); call reserve(gyc, m, 5)
     if (moving) then
-      call reserve(uc, m); call reserve(wc, m)
+      call reserve(uc, m, 6); call reserve(wc, m, 7)
     end if
     if (with_velocity) then
-      call reserve(sxxc, m); call reserve(sxyc, m); call reserve(syxc, m); call reserve(syyc, m)
+      call reserve(sxxc, m, 8); call reserve(sxyc, m, 9); call reserve(syxc, m, 10); call reserve(syyc, m, 11)
     end if
     if (with_viscous) then
-      call reserve(luc, m); call reserve(lvc, m)
+      call reserve(luc, m, 12); call reserve(lvc, m, 13)
     end if
     w0 = depth_weight(kern, 0.0_dp)
     ! strip s's particles at k + (s - 1) pad, its padding after them
@@ -227,16 +227,23 @@ contains
 
   end subroutine pair_sums
 
-  !> Grows a work array of pair_sums to at least m entries (its contents are not kept).
-  subroutine reserve(a, m)
+  !> Grows a work array of pair_sums to at least m entries (its contents are not kept),
+  !> indices from 1 - place stagger: the arrays' entries k lie at different offsets
+  !> within a 4 KiB page (place = 0, 1, ... for the arrays in turn).  Allocated alike,
+  !> they all began at the same offset, so that every load of a candidate's sums after
+  !> the store of the same candidate's previous sum matched it in the address bits the
+  !> CPU compares first (4K aliasing) and waited for it.
+  subroutine reserve(a, m, place)
     real(dp), allocatable, intent(inout) :: a(:)
     integer(ip), intent(in) :: m
+    integer, intent(in) :: place
+    integer, parameter :: stagger = 36  ! reals: 288 bytes, 14 arrays within 4096 bytes
 
     if (allocated(a)) then
-      if (size(a) >= m) return
+      if (ubound(a, 1) >= m) return
       deallocate(a)
     end if
-    allocate(a(m + m / 4))
+    allocate(a(1 - place * stagger:m + m / 4))
   end subroutine reserve
 
   !> Sum of a sweep's per-lane partial sums, in lane order.
