@@ -44,7 +44,6 @@ physics_sources = files(
   'fortran/basin_edge.f90',
   'fortran/barrier_impact.f90',
   'fortran/grid_sums.f90',
-  'fortran/artificial_viscosity.f90',
 )
 
 # -fno-split-loops: the pair sweep pads each row of candidates to whole vectors with lanes

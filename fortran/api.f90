@@ -79,7 +79,7 @@ end subroutine build_strips
 
 ! The pair sums straight from the cells (no neighbour list): nt targets among the n binned
 ! particles; status -2 when the cells are too small for the support.
-subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, &
+subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
                      cell_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
@@ -88,11 +88,11 @@ subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_of, cell_membe
   implicit none
   integer(c_int), intent(in) :: nt, n, ncell, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
   real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), hs
-  integer(c_int), intent(in) :: cell_of(n), cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
+  integer(c_int), intent(in) :: cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
   integer(c_int), intent(out) :: status
-  call pair_sums_impl(nt, n, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
+  call pair_sums_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
                       make_kernel(family, dims, hs), nstrip, strip_first, with_velocity /= 0, &
                       with_viscous /= 0, nts, ntl, h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
 end subroutine pair_sums
@@ -564,19 +564,20 @@ subroutine min_crossing_time(n, l, u, v, kx, ky, gn, h, tmin)
   tmin = crossing_impl(n, l, u, v, kx, ky, gn, h)
 end subroutine min_crossing_time
 
-subroutine add_artificial_viscosity(nt, nl, n, ncap, nstrip, x, y, u, v, vol, h, c, family, dims, hs, nstart, &
-                                    counts, nbr, strip_first, strip_members, alpha, eps, ax, ay)
+subroutine add_artificial_viscosity(nt, n, ncell, nstrip, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                                    cell_start, u, v, vol, h, c, family, dims, hs, strip_first, alpha, eps, &
+                                    ax, ay, status)
   ! Monaghan-type artificial viscosity of the approaching pairs, added to ax, ay of the nt
-  ! targets (artificial_viscosity); the lists as for pair_sums.
+  ! targets, straight from the cells as pair_sums (kernel_sums::artificial_viscosity_sums).
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
-  use artificial_viscosity, only: av_impl => add_artificial_viscosity
+  use kernel_sums, only: av_impl => artificial_viscosity_sums
   implicit none
-  integer(c_int), intent(in) :: nt, nl, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), h(n), c(n), hs, alpha, eps
-  integer(c_int), intent(in) :: nstart(nl), counts(nl), nbr(ncap)
-  integer(c_int), intent(in) :: strip_first(nstrip + 1), strip_members(nl)
+  integer(c_int), intent(in) :: nt, n, ncell, nstrip, ncx, ncy, family, dims
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), h(n), c(n), hs, alpha, eps
+  integer(c_int), intent(in) :: cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call av_impl(nt, nl, n, x, y, u, v, vol, h, c, make_kernel(family, dims, hs), nstart, counts, nbr, nstrip, &
-               strip_first, strip_members, alpha, eps, ax, ay)
+  integer(c_int), intent(out) :: status
+  call av_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, h, c, &
+               make_kernel(family, dims, hs), nstrip, strip_first, alpha, eps, ax, ay, status)
 end subroutine add_artificial_viscosity

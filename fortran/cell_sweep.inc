@@ -1,6 +1,7 @@
 ! The sweep of kernel_sums::pair_sums over the cells, strip by strip in two colours,
-! included by its specialisations: each declares `velocity`, `viscous` (which sums to add)
-! and `polynomial` (the kernel family), as constants where it can, so that the compiler
+! included by its specialisations: each declares `velocity`, `viscous` (which sums to add),
+! `shock` (the artificial viscosity's sweep instead of the depth's) and `polynomial` (the
+! kernel family), as constants where it can, so that the compiler
 ! removes their branches and the candidate loop has none left to stop it vectorising.
 ! Arrays are in cell order (xc, yc, vc, uc, wc and the sums hc, ...), strip s's particles
 ! shifted by (s - 1) pad, so a row of the searched block is a contiguous range: loads and
@@ -12,16 +13,16 @@
     real(dp) :: fx, fy, half
     ! added before truncating to an integer, so that int() rounds down (fx - half > -shift)
     integer(ip), parameter :: shift = cells_per_support + 2
-    real(dp) :: dx, dy, r2, rr, w, f, va, vb, vm, du, dv, xa, ya, ua, wa
+    real(dp) :: dx, dy, r2, rr, w, f, va, vb, vm, du, dv, xa, ya, ua, wa, da, ca, vr, pij
     logical :: live
     ! t's sums, one partial sum per lane
-    real(dp), dimension(lanes) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv
+    real(dp), dimension(lanes) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy
 
     do colour = 1, 2
       !$omp parallel do schedule(dynamic) if(work >= min_pair_work) &
       !$omp private(ix, iy, d, bin, jx0, jx1, fx, fy, half, send, off) &
       !$omp private(t, tp, r, nr, pa, pb, k, k0, k1, kend, j, dx, dy, r2, rr, w, f, va, vb, vm, du, dv) &
-      !$omp private(xa, ya, ua, wa, live, acc, gx, gy, sxx, sxy, syx, syy, su, sv)
+      !$omp private(xa, ya, ua, wa, da, ca, live, acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy)
       do s = colour, nstrip, 2
         do t = strip_first(s), strip_first(s + 1) - 1
           tp = t + (s - 1) * pad
@@ -63,11 +64,15 @@
           va = vc(tp)
           xa = xc(tp)
           ya = yc(tp)
-          if (velocity .or. viscous) then
+          if (velocity .or. viscous .or. shock) then
             ua = uc(tp)
             wa = wc(tp)
           end if
-          acc = 0.0_dp; gx = 0.0_dp; gy = 0.0_dp
+          if (shock) then
+            da = dc(tp)
+            ca = cc(tp)
+          end if
+          acc = 0.0_dp; gx = 0.0_dp; gy = 0.0_dp; sx = 0.0_dp; sy = 0.0_dp
           sxx = 0.0_dp; sxy = 0.0_dp; syx = 0.0_dp; syy = 0.0_dp
           su = 0.0_dp; sv = 0.0_dp
           do r = 1, nr
@@ -77,7 +82,7 @@
             ! entries).  Candidates at r >= support weigh exactly zero in every kernel,
             ! so they change no sum.
             do k0 = pa(r), pb(r), lanes
-            !$omp simd private(k, live, vb, vm, dx, dy, r2, rr, w, f, du, dv)
+            !$omp simd private(k, live, vb, vm, dx, dy, r2, rr, w, f, du, dv, vr, pij)
             do j = 1, lanes
               k = k0 + j - 1
               live = k <= pb(r)
@@ -96,12 +101,26 @@
                 w = depth_weight(kern, rr)
                 f = gradient_factor(kern, rr)
               end if
-              acc(j) = acc(j) + vb * w
-              gx(j) = gx(j) + vb * f * dx
-              gy(j) = gy(j) + vb * f * dy
-              hc(k) = hc(k) + vm * w
-              gxc(k) = gxc(k) - vm * f * dx
-              gyc(k) = gyc(k) - vm * f * dy
+              if (shock) then
+                ! Monaghan's viscous pressure Pi of an approaching pair times the gradient
+                ! factor: t gets -V_k Pi grad_t W, k gets +V_t Pi grad_t W
+                ! (min(v.r, 0): zero for receding pairs without a condition, under which
+                ! gcc would not vectorise the division)
+                vr = (ua - uc(k)) * dx + (wa - wc(k)) * dy
+                pij = -alpha * 0.5_dp * (ca + cc(k)) * kern%hs * min(vr, 0.0_dp) &
+                      / ((r2 + soft) * max(0.5_dp * (da + dc(k)), tiny(1.0_dp))) * f
+                sx(j) = sx(j) - vb * pij * dx
+                sy(j) = sy(j) - vb * pij * dy
+                axc(k) = axc(k) + vm * pij * dx
+                ayc(k) = ayc(k) + vm * pij * dy
+              else
+                acc(j) = acc(j) + vb * w
+                gx(j) = gx(j) + vb * f * dx
+                gy(j) = gy(j) + vb * f * dy
+                hc(k) = hc(k) + vm * w
+                gxc(k) = gxc(k) - vm * f * dx
+                gyc(k) = gyc(k) - vm * f * dy
+              end if
               if (velocity) then
                 du = (uc(k) - ua) * f
                 dv = (wc(k) - wa) * f
@@ -130,9 +149,14 @@
             end do
             end do
           end do
-          hc(tp) = hc(tp) + lane_sum(acc)
-          gxc(tp) = gxc(tp) + lane_sum(gx)
-          gyc(tp) = gyc(tp) + lane_sum(gy)
+          if (shock) then
+            axc(tp) = axc(tp) + lane_sum(sx)
+            ayc(tp) = ayc(tp) + lane_sum(sy)
+          else
+            hc(tp) = hc(tp) + lane_sum(acc)
+            gxc(tp) = gxc(tp) + lane_sum(gx)
+            gyc(tp) = gyc(tp) + lane_sum(gy)
+          end if
           if (velocity) then
             sxxc(tp) = sxxc(tp) + lane_sum(sxx); sxyc(tp) = sxyc(tp) + lane_sum(sxy)
             syxc(tp) = syxc(tp) + lane_sum(syx); syyc(tp) = syyc(tp) + lane_sum(syy)

@@ -20,13 +20,29 @@ module kernel_sums
   use binning, only: stencil_ranges, max_ranges, cells_per_support
   implicit none
   private
-  public :: pair_sums, velocity_gradient_from_sums, add_viscous_acceleration, fluid_mean_depth, depth_at_points
+  public :: pair_sums, artificial_viscosity_sums, velocity_gradient_from_sums, add_viscous_acceleration
+  public :: fluid_mean_depth, depth_at_points
 
   ! Work arrays of pair_sums in cell order, kept between calls so that a step does not
   ! allocate (and fault in) fresh pages: positions, volumes and velocities (padded by a
   ! vector), and the sums.  f2py calls hold the interpreter lock, so no two calls overlap.
   real(dp), allocatable, save :: xc(:), yc(:), vc(:), uc(:), wc(:), hc(:), gxc(:), gyc(:)
   real(dp), allocatable, save :: sxxc(:), sxyc(:), syxc(:), syyc(:), luc(:), lvc(:)
+  ! and for the artificial viscosity's sweep: depths, wave speeds and the accelerations
+  real(dp), allocatable, save :: dc(:), cc(:), axc(:), ayc(:)
+  ! each particle's place in the work arrays
+  integer(ip), allocatable, save :: placed(:)
+
+  ! Reals per step of the candidate loop: one 256-bit vector (AVX2).  8 lanes, as on the
+  ! AVX-512 machine of the previous rounds, took 14.6 against 12.4 ms at 1e5 in 2-D on
+  ! this AVX2 one (rows of about 11 candidates padded to 16 lanes, in two vectors).
+  integer, parameter :: lanes = 4
+  ! Each strip is followed by `pad` padding entries in the work arrays, so that the lanes
+  ! of a row's last vector that lie past the row (read and written back unchanged: they
+  ! weigh zero) stay within the strip and its padding, which no thread of the same
+  ! colour writes: the stores need no mask (AVX2 has no cheap masked store, and gcc
+  ! left the loop scalar for the conditional ones).
+  integer, parameter :: pad = lanes - 1
 
 contains
 
@@ -54,33 +70,93 @@ contains
   !> arithmetic: search + sums 18.4 -> 9-10 ms at 1e5 in 2-D); candidates beyond the
   !> support weigh exactly zero.  status = -2 when the cells are smaller than
   !> support / cells_per_support (the block would not fit the ranges), else 0.
-  subroutine pair_sums(nt, n, xs, ys, cell_of, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, &
+  subroutine pair_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, &
                        u, v, vol, kern, nstrip, strip_first, with_velocity, with_viscous, nts, ntl, &
                        h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip, nts, ntl
     real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n)
-    integer(ip), intent(in) :: cell_of(n), cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
     integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous
     real(dp), intent(out) :: h(nt), dhdx(nt), dhdy(nt)
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip), intent(out) :: status
-    ! Reals per step of the candidate loop: one 256-bit vector (AVX2).  8 lanes, as on the
-    ! AVX-512 machine of the previous rounds, took 14.6 against 12.4 ms at 1e5 in 2-D on
-    ! this AVX2 one (rows of about 11 candidates padded to 16 lanes, in two vectors).
-    integer, parameter :: lanes = 4
-    ! Each strip is followed by `pad` padding entries in the work arrays, so that the lanes
-    ! of a row's last vector that lie past the row (read and written back unchanged: they
-    ! weigh zero) stay within the strip and its padding, which no thread of the same
-    ! colour writes: the stores need no mask (AVX2 has no cheap masked store, and gcc
-    ! left the loop scalar for the conditional ones).
-    integer, parameter :: pad = lanes - 1
+    integer(ip) :: i, p
+    real(dp) :: none(1)
+
+    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, kern, &
+                     nstrip, strip_first, with_velocity, with_viscous, .false., 1, none, none, 0.0_dp, 0.0_dp, &
+                     status)
+    if (status /= 0 .or. n == 0) return
+    !$omp parallel do schedule(static) if(nt >= min_pointwise) private(p)
+    do i = 1, nt
+      p = placed(i)
+      h(i) = hc(p)
+      dhdx(i) = gxc(p)
+      dhdy(i) = gyc(p)
+      if (with_velocity) then
+        gxx(i) = sxxc(p); gxy(i) = sxyc(p); gyx(i) = syxc(p); gyy(i) = syyc(p)
+      end if
+      if (with_viscous) then
+        lu(i) = luc(p); lv(i) = lvc(p)
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine pair_sums
+
+  !> Adds the Monaghan-type artificial viscosity (m/s^2) of every approaching pair to ax, ay
+  !> of the first nt particles, in a sweep over the cells as pair_sums' (each pair once):
+  !>   a_i += -sum_j V_j Pi_ij grad_i W_ij,
+  !>   Pi_ij = -alpha cbar_ij mu_ij / hbar_ij   where v_ij . r_ij < 0 (approaching), else 0,
+  !>   mu_ij = l (v_ij . r_ij) / (r_ij^2 + eps l^2),
+  !> v_ij = U_i - U_j, r_ij = x_i - x_j, cbar and hbar the means of the pair's wave speeds
+  !> (wave, m/s) and depths (depth, m), grad W the pressure term's gradient kernel.  Pi_ij is
+  !> symmetric and grad_j W_ji = -grad_i W_ij: the pair forces cancel, momentum is
+  !> conserved.  Ghosts (at rest) and periodic copies act as neighbours only.  status as
+  !> for pair_sums.  (docs/physics.md, Shock capturing; the lists it was summed over
+  !> before cost a search every step.)
+  subroutine artificial_viscosity_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                                       cell_start, u, v, vol, depth, wave, kern, nstrip, strip_first, alpha, &
+                                       eps, ax, ay, status)
+    integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip
+    real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), depth(n), wave(n), alpha, eps
+    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: strip_first(nstrip + 1)
+    type(kernel_t), intent(in) :: kern
+    real(dp), intent(inout) :: ax(nt), ay(nt)
+    integer(ip), intent(out) :: status
+    integer(ip) :: i
+
+    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, kern, &
+                     nstrip, strip_first, .false., .false., .true., n, depth, wave, alpha, eps, status)
+    if (status /= 0 .or. n == 0) return
+    !$omp parallel do schedule(static) if(nt >= min_pointwise)
+    do i = 1, nt
+      ax(i) = ax(i) + axc(placed(i))
+      ay(i) = ay(i) + ayc(placed(i))
+    end do
+    !$omp end parallel do
+  end subroutine artificial_viscosity_sums
+
+  !> The sweep of pair_sums (the depth, its gradient and the velocity and viscous sums
+  !> asked for) or, with shock, of artificial_viscosity_sums (the depths and wave speeds of
+  !> nd = n particles given), its results left in the work arrays in cell order.
+  subroutine sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
+                         kern, nstrip, strip_first, with_velocity, with_viscous, shock, nd, depth, wave, alpha, &
+                         eps, status)
+    integer(ip), intent(in) :: n, ncx, ncy, nstrip, nd
+    real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), depth(nd), wave(nd), alpha, eps
+    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: strip_first(nstrip + 1)
+    type(kernel_t), intent(in) :: kern
+    logical, intent(in) :: with_velocity, with_viscous, shock
+    integer(ip), intent(out) :: status
     ! padding positions: far from every particle (their squares stay finite), zero volume
     real(dp), parameter :: far = 1.0e150_dp
     integer(ip) :: i, k, b, s, p, m, reach
     integer(lp) :: work
-    real(dp) :: w0, q, inv_cs, radius, band
+    real(dp) :: w0, q, inv_cs, radius, band, soft
     logical :: moving
     ! The half-width (cells) of the support's disc around a particle in row d above its
     ! own, by the particle's height in its cell row in disc_bins bins: the disc's width
@@ -101,7 +177,8 @@ contains
       status = -2
       return
     end if
-    moving = with_velocity .or. with_viscous
+    moving = with_velocity .or. with_viscous .or. shock
+    soft = eps * kern%hs * kern%hs  ! the artificial viscosity's softening of mu at r -> 0
     ! the support in cells, and the binning's scale from metres to cells
     inv_cs = 1.0_dp / cs
     radius = kern%support * inv_cs
@@ -113,8 +190,16 @@ contains
       end do
     end do
     m = n + nstrip * pad
+    if (allocated(placed)) then
+      if (size(placed) < n) deallocate(placed)
+    end if
+    if (.not. allocated(placed)) allocate(placed(n + n / 4))
     call reserve(xc, m, 0); call reserve(yc, m, 1); call reserve(vc, m, 2)
-    call reserve(hc, m, 3); call reserve(gxc, m, 4); call reserve(gyc, m, 5)
+    if (shock) then
+      call reserve(dc, m, 14); call reserve(cc, m, 15); call reserve(axc, m, 16); call reserve(ayc, m, 17)
+    else
+      call reserve(hc, m, 3); call reserve(gxc, m, 4); call reserve(gyc, m, 5)
+    end if
     if (moving) then
       call reserve(uc, m, 6); call reserve(wc, m, 7)
     end if
@@ -131,29 +216,45 @@ contains
       do k = strip_first(s), strip_first(s + 1) - 1
         b = cell_members(k)
         p = k + (s - 1) * pad
+        placed(b) = p
         xc(p) = xs(k)
         yc(p) = ys(k)
         vc(p) = vol(b)
-        hc(p) = vol(b) * w0
         if (moving) then
           uc(p) = u(b)
           wc(p) = v(b)
+        end if
+        if (shock) then
+          dc(p) = depth(b)
+          cc(p) = wave(b)
+        else
+          hc(p) = vol(b) * w0
         end if
       end do
       do p = strip_first(s + 1) + (s - 1) * pad, strip_first(s + 1) + s * pad - 1
         xc(p) = far
         yc(p) = far
         vc(p) = 0.0_dp
-        hc(p) = 0.0_dp
         if (moving) then
           uc(p) = 0.0_dp
           wc(p) = 0.0_dp
         end if
+        if (shock) then
+          dc(p) = 0.0_dp
+          cc(p) = 0.0_dp
+        else
+          hc(p) = 0.0_dp
+        end if
       end do
       p = strip_first(s) + (s - 1) * pad
       k = strip_first(s + 1) + s * pad - 1
-      gxc(p:k) = 0.0_dp
-      gyc(p:k) = 0.0_dp
+      if (shock) then
+        axc(p:k) = 0.0_dp
+        ayc(p:k) = 0.0_dp
+      else
+        gxc(p:k) = 0.0_dp
+        gyc(p:k) = 0.0_dp
+      end if
       if (with_velocity) then
         sxxc(p:k) = 0.0_dp; sxyc(p:k) = 0.0_dp; syxc(p:k) = 0.0_dp; syyc(p:k) = 0.0_dp
       end if
@@ -167,7 +268,9 @@ contains
     q = kern%support / cs
     work = int(real(n, dp) * n / (real(ncx, dp) * ncy) * merge(acos(-1.0_dp) * q * q / 2, q, ncy > 1), lp)
     if (kern%family == KERNEL_GAUSSIAN) then
-      call cell_sweep_gaussian(with_velocity, with_viscous)
+      call cell_sweep_gaussian(with_velocity, with_viscous, shock)
+    else if (shock) then
+      call cell_sweep_shock()
     else if (with_velocity .and. with_viscous) then
       call cell_sweep_velocity_viscous()
     else if (with_velocity) then
@@ -177,57 +280,45 @@ contains
     else
       call cell_sweep_depth()
     end if
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k, i, p)
-    do s = 1, nstrip
-      do k = strip_first(s), strip_first(s + 1) - 1
-        i = cell_members(k)
-        if (i > nt) cycle
-        p = k + (s - 1) * pad
-        h(i) = hc(p)
-        dhdx(i) = gxc(p)
-        dhdy(i) = gyc(p)
-        if (with_velocity) then
-          gxx(i) = sxxc(p); gxy(i) = sxyc(p); gyx(i) = syxc(p); gyy(i) = syyc(p)
-        end if
-        if (with_viscous) then
-          lu(i) = luc(p); lv(i) = lvc(p)
-        end if
-      end do
-    end do
-    !$omp end parallel do
 
   contains
 
     subroutine cell_sweep_depth()
-      logical, parameter :: polynomial = .true., velocity = .false., viscous = .false.
+      logical, parameter :: polynomial = .true., velocity = .false., viscous = .false., shock = .false.
       include "cell_sweep.inc"
     end subroutine cell_sweep_depth
 
     subroutine cell_sweep_velocity()
-      logical, parameter :: polynomial = .true., velocity = .true., viscous = .false.
+      logical, parameter :: polynomial = .true., velocity = .true., viscous = .false., shock = .false.
       include "cell_sweep.inc"
     end subroutine cell_sweep_velocity
 
     subroutine cell_sweep_viscous()
-      logical, parameter :: polynomial = .true., velocity = .false., viscous = .true.
+      logical, parameter :: polynomial = .true., velocity = .false., viscous = .true., shock = .false.
       include "cell_sweep.inc"
     end subroutine cell_sweep_viscous
 
     subroutine cell_sweep_velocity_viscous()
-      logical, parameter :: polynomial = .true., velocity = .true., viscous = .true.
+      logical, parameter :: polynomial = .true., velocity = .true., viscous = .true., shock = .false.
       include "cell_sweep.inc"
     end subroutine cell_sweep_velocity_viscous
 
+    ! the artificial viscosity's sweep (the depths known): its pair term only
+    subroutine cell_sweep_shock()
+      logical, parameter :: polynomial = .true., velocity = .false., viscous = .false., shock = .true.
+      include "cell_sweep.inc"
+    end subroutine cell_sweep_shock
+
     ! the Gaussian's exp does not vectorise: one scalar sweep, its sums chosen at run time
-    subroutine cell_sweep_gaussian(velocity, viscous)
-      logical, intent(in) :: velocity, viscous
+    subroutine cell_sweep_gaussian(velocity, viscous, shock)
+      logical, intent(in) :: velocity, viscous, shock
       logical, parameter :: polynomial = .false.
       include "cell_sweep.inc"
     end subroutine cell_sweep_gaussian
 
-  end subroutine pair_sums
+  end subroutine sweep_cells
 
-  !> Grows a work array of pair_sums to at least m entries (its contents are not kept),
+  !> Grows a work array of sweep_cells to at least m entries (its contents are not kept),
   !> indices from 1 - place stagger: the arrays' entries k lie at different offsets
   !> within a 4 KiB page (place = 0, 1, ... for the arrays in turn).  Allocated alike,
   !> they all began at the same offset, so that every load of a candidate's sums after
@@ -237,7 +328,7 @@ contains
     real(dp), allocatable, intent(inout) :: a(:)
     integer(ip), intent(in) :: m
     integer, intent(in) :: place
-    integer, parameter :: stagger = 36  ! reals: 288 bytes, 14 arrays within 4096 bytes
+    integer, parameter :: stagger = 28  ! reals: 224 bytes, 18 arrays within 4096 bytes
 
     if (allocated(a)) then
       if (ubound(a, 1) >= m) return

@@ -319,7 +319,7 @@ def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, veloci
         nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1, nt=nt,
         ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
         xs=nb.xs, ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy,
-        cell_start=nb.cell_start, cell_members=nb.cell_members, cell_of=nb.cell_of, n=nb.n, **kern.args())
+        cell_start=nb.cell_start, cell_members=nb.cell_members, n=nb.n, **kern.args())
     if status == -2:
         raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
 
@@ -367,13 +367,20 @@ def add_viscous_acceleration(nu, h, lap, ax, ay, nt) -> None:
 
 def artificial_viscosity(nb: Neighbours, u, v, vol, h, c, kern: Kernel, alpha: float, eps: float, ax, ay,
                          nt) -> None:
-    """Adds the Monaghan-type artificial viscosity of the approaching pairs of the lists in nb
-    to ax[:nt], ay[:nt] (artificial_viscosity::add_artificial_viscosity); u, v, vol, h (depth)
-    and c (wave speed) of every particle of the lists."""
+    """Adds the Monaghan-type artificial viscosity of the approaching pairs to ax[:nt], ay[:nt],
+    straight from nb's cells as pair_sums (kernel_sums::artificial_viscosity_sums; nb binned
+    with a support at least the kernel's); u, v, vol, h (depth) and c (wave speed) of every
+    particle binned."""
     require(h, c)
-    _core.add_artificial_viscosity(x=nb.x, y=nb.y, u=u, v=v, vol=vol, h=h, c=c, alpha=alpha, eps=eps, ax=ax[:nt],
-                                   ay=ay[:nt], hs=kern.hs, family=kern.family, dims=kern.dims,
-                                   **{k: a for k, a in _lists(nb, nt).items() if k != "nt"}, nt=nt)
+    if nt > nb.nt:
+        raise ValueError(f"the cells were binned for {nb.nt} targets, {nt} requested")
+    status = _core.add_artificial_viscosity(
+        u=u, v=v, vol=vol, h=h[: nb.n], c=c[: nb.n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt], nt=nt,
+        ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1], xs=nb.xs, ys=nb.ys,
+        xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, cell_start=nb.cell_start,
+        cell_members=nb.cell_members, n=nb.n, **kern.args())
+    if status == -2:
+        raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
 
 
 LENGTH_TOLERANCE = 1e-10  # |G(l) - B^D V| <= tol B^D V: l consistent with its depth to 1e-10 / D

@@ -258,7 +258,7 @@ class Viscosity(Term):
 
 class ArtificialViscosity(Term):
     """Monaghan-type artificial viscosity (&numerics artificial_viscosity = alpha > 0;
-    fortran/artificial_viscosity.f90): a viscous pressure Pi_ij = -alpha cbar mu_ij / hbar
+    kernel_sums::artificial_viscosity_sums): a viscous pressure Pi_ij = -alpha cbar mu_ij / hbar
     between approaching particles, in the bracket of the symmetric pressure term, so that a
     bore (a flow running into its own deposit) has a dissipative width of a few smoothing
     lengths instead of particles passing through each other.  c = sqrt(k g_n h) with
