@@ -355,6 +355,16 @@ subroutine relax_pore_pressure(n, dt, diffusivity, r_hydro, h, r_u)
   call relax_pore_pressure_impl(n, dt, diffusivity, r_hydro, h, r_u)
 end subroutine relax_pore_pressure
 
+subroutine wave_speed(n, kx, ky, gn, h, c)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use timestep, only: wave_speed_impl => wave_speed
+  implicit none
+  integer(c_int), intent(in) :: n
+  real(c_double), intent(in) :: kx(n), ky(n), gn(n), h(n)
+  real(c_double), intent(inout) :: c(n)
+  call wave_speed_impl(n, kx, ky, gn, h, c)
+end subroutine wave_speed
+
 subroutine max_signal_speed(n, u, v, kx, ky, gn, h, c)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use timestep, only: max_signal_speed_impl => max_signal_speed

@@ -6,9 +6,25 @@ module timestep
   use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
   implicit none
   private
-  public :: max_signal_speed, max_speed, count_nonfinite, mean_plan_spacing, min_crossing_time
+  public :: max_signal_speed, max_speed, count_nonfinite, mean_plan_spacing, min_crossing_time, wave_speed
 
 contains
+
+  !> c_p = sqrt(k_p max(gn_p, 0) h_p) with k_p = max(kx, ky, 1) (m/s), the wave speed of the
+  !> step-limit diagnostic and the artificial viscosity (in NumPy it took 2.8 ms at 1e5, its
+  !> temporaries written afresh at every call).
+  subroutine wave_speed(n, kx, ky, gn, h, c)
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: kx(n), ky(n), gn(n), h(n)
+    real(dp), intent(out) :: c(n)
+    integer(ip) :: i
+
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
+    do i = 1, n
+      c(i) = sqrt(max(kx(i), ky(i), 1.0_dp) * max(gn(i), 0.0_dp) * h(i))
+    end do
+    !$omp end parallel do
+  end subroutine wave_speed
 
   !> max_p (|U_p| + sqrt(k_p gn_p h_p)) with k_p = max(kx, ky, 1) (m/s).
   function max_signal_speed(n, u, v, kx, ky, gn, h) result(c)

@@ -493,9 +493,9 @@ class Simulation:
         """sqrt(k g_n h) of the fluid particles with k = max(k_x, k_y, 1) (m/s): the signal
         speed of the step limit and of the artificial viscosity."""
         p, nf = self.p, self.p.n_fluid
-        k = np.maximum(np.maximum(p.kx[:nf], p.ky[:nf]), 1.0)
-        with np.errstate(invalid="ignore"):
-            return np.sqrt(k * np.maximum(self.gn, 0.0) * p.h[:nf])
+        c = np.empty(nf)
+        engine._core.wave_speed(p.kx[:nf], p.ky[:nf], self.gn, p.h[:nf], c, n=nf)
+        return c
 
     def _particle_state(self, idx, dt):
         p = self.p
