@@ -226,7 +226,8 @@ def markdown(res: dict) -> str:
     lines = [HEADING, "",
              "Written by `benchmarks/barrier_loads.py` (rerun it to re-measure; numbers from "
              f"{res.get('commit', '?')}, {res.get('date', '?')}). USGS scene, 10 m^3 of debris; every "
-             "load is the design line load of docs/physics.md (\"Barrier line loads\"): the maximum over time "
+             "load is the design line load of docs/physics.md (\"Barrier line loads\"), from the scene as shipped "
+             f"(shock capturing: `artificial_viscosity = {res.get('artificial_viscosity', 0):g}`): the maximum over time "
              f"of the {res.get('load_window', 0.5):g} s running mean of the kernel-interpolated line load "
              "`q = alpha rho h U_n^2` averaged over the channel width (kN/m). Ratio: with spreading over the "
              "confined quasi-3-D free field (the same particles and numerics, the channel continued to the end "
@@ -258,9 +259,10 @@ def markdown(res: dict) -> str:
         lines.append("")
         if len(conv) < len(LEVELS):
             missing = ", ".join(list(LEVELS)[len(conv):])
-            lines += [f"**Not yet measured: the {missing} level(s)** (`python benchmarks/barrier_loads.py --part "
-                      "convergence` runs them; each level costs about 2-8x the one before). Until they are, "
-                      "convergence of these loads is not shown.", ""]
+            lines += [f"**The {missing} level(s) are not in this record** (`python benchmarks/barrier_loads.py --part "
+                      "convergence` runs them; each level costs about 2-8x the one before): the check below is "
+                      "between the finest two levels recorded; a finer level measured by hand, if any, is in \"With "
+                      "shock capturing: the shipped USGS scene, and its finest level\" below.", ""]
         if len(conv) >= 2:
             lines += [f"Finest two ({conv[-2]['name']} -> {conv[-1]['name']}), relative change where the finer "
                       "load exceeds 10 % of its peak (criterion: below 10 %):", "",
@@ -400,6 +402,7 @@ def main(argv=None):
         from dasph.config import load_scene
         sc = load_scene(SCENE)
         res["load_window"] = sc.monitor.load_window
+        res["artificial_viscosity"] = sc.numerics.artificial_viscosity or 0.0
         res["lab_default"] = {n: load_scene(ROOT / "inputs" / f"{n}.nml").release.spacing
                               for n in ("lab_water", "lab_sand")}
         res["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -427,7 +430,8 @@ def main(argv=None):
                  "lab": ("lab",)}
         mine = [k for p, keys in parts.items() if a.part in (p, "all") for k in keys if k in res]
         current = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        current.update({k: res[k] for k in mine + ["load_window", "lab_default", "commit", "date"]})
+        current.update({k: res[k] for k in mine + ["load_window", "artificial_viscosity", "lab_default", "commit",
+                                                    "date"]})
         res = current
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
         RESULTS.write_text(json.dumps(res, indent=1, default=float))

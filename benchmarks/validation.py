@@ -103,7 +103,7 @@ def calibrations():
         "usgs_r_u_arrivals": ("inputs/usgs_flume.nml", ["--vary material.r_u=0.5:0.75", "--fit arrival,mouth", *usgs],
                               "usgs_flume.calibrated.nml", None),
         "usgs_r_u_all": ("inputs/usgs_flume.nml", ["--vary material.r_u=0.5:0.75", *usgs], None, "usgs_r_u_arrivals"),
-        "lab_sand_xi_printed": ("inputs/lab_sand.nml", ["--vary material.xi=12:300",
+        "lab_sand_xi_printed": ("inputs/lab_sand.nml", ["--vary material.xi=20:120",
                                                         "--set \"material.turbulence='printed'\"", *lab],
                                 "lab_sand.printed.calibrated.nml", None),
         "lab_sand_xi_hungr": ("inputs/lab_sand.nml", ["--vary material.xi=500:10000",
@@ -278,8 +278,11 @@ Runs that did not reach a gauge within t_end (the arrival counted as t_end):
 
 ### Calibrations (`dasph calibrate`, docs/calibrate.md)
 
-Run on main as of commit e793664 (the leapfrog integrator; the table above is on a later
-commit whose changes leave the printed runs unchanged to 1e-3 s). Each is a grid scan of 9 real runs over the range, 4 noise replicas at the best grid point,
+The USGS printed-reading calibrations (usgs_r_u_arrivals, usgs_r_u_all) were run on main e793664 (before the
+USGS scenes took shock capturing, which leaves the printed reading's channel phase unchanged: mouth arrival
+9.01 s, misfit 0.195 then, 0.194 now); the lab sand's and the USGS Hungr-reading calibration were rerun on
+22 Dec 2026 (main 234e7d0's code: the lab sand at its converged resolution, 3200 particles with one smoothing
+length per particle, and its outline's front and spread; the USGS scene with its shock capturing). Each is a grid scan of 9 real runs over the range, 4 noise replicas at the best grid point,
 and a run with 4 replicas each at the scene's and at the calibrated values (misfits before and
 after: their medians; the runs' spread is in out/calibrate_*/calibration.md); the best value minimises the
 misfit of the smoothly fitted observables, and the stated range is where that misfit is within
@@ -299,15 +302,18 @@ What they say (as measured for this text; the tables above are rewritten by the 
   defined by a volume fraction would not see one particle). With the peak depths in the misfit the fitted best,
   0.71, falls in that regime: its runs fit worse than Table 1's value (0.656 against 0.195) and
   the calibrated scene of that fit is not shipped.
-- **USGS, Hungr's reading.** The arrivals want more pore pressure: `r_u` 0.73 (0.67-0.75, open at
-  the end of the scan), misfit 0.508 -> 0.189 (runs at 0.73: 0.16-0.32, chaotic): calibrated, it
-  fits the arrivals about as well as the printed reading (0.210 calibrated, 0.223 with Table 1's
-  value), but only at the edge of the plausible range and with run-to-run scatter.
-- **Lab sand.** Neither reading makes Table 1's `xi = 12` fit: the printed reading wants `xi` 229
-  (166-280; misfit 0.499 -> 0.152), Hungr's 5950 (4140-8000; 1.021 -> 0.135), 500 times Table 1's
-  value, where its turbulent term hardly acts. Calibrated, the fronts lie at 2.26 m (printed)
-  and 1.92 m (Hungr) past the mouth at 1 s, and both spread less than observed (0.16-0.17 m of
-  0.2 m).
+- **USGS, Hungr's reading** (with the scene's shock capturing). The arrivals want more pore
+  pressure than any plausible value: the best `r_u` is the scan's end, 0.75 (0.72-0.75, open),
+  misfit 0.595 -> 0.355, the front still 21 % late at the mouth (12.1 s against about 10 s).
+  Without shock capturing (e793664) the same fit had found 0.73 and 0.508 -> 0.189: the tail's
+  bores that the viscosity now holds had carried the Hungr-reading front forward.
+- **Lab sand** (3200 particles, per-particle smoothing, the 1 mm outline). Neither reading makes
+  Table 1's `xi = 12` fit: the printed reading wants `xi` 45 (34-64; misfit 0.311 -> 0.120; front
+  2.04 m, spread 0.166 m at 1 s against 2.0 and 0.2 m), Hungr's 3410 (3110-3740; 1.012 -> 0.043;
+  front 1.92 m, spread 0.191 m), 280 times Table 1's value, where its turbulent term hardly acts.
+  At the unconverged resolutions used before (global smoothing, the outermost particle), the
+  printed reading had wanted 229 at 800 particles and 65 at 3200, Hungr's 5950 and 7120: the
+  calibrated `xi` moved with the resolution as the spread did.
 """.replace("{heading}", HEADING)
 
 
