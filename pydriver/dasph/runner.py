@@ -102,9 +102,9 @@ def extent(sim) -> dict:
 
 def outline_extent(sim, x, y, depth: float, mouth) -> dict:
     """Front and lateral spread of the contour h = depth of the fluid's kernel-interpolated
-    depth: the contour is searched near the outermost particles whose own interpolated
-    depth exceeds it, on a grid of 1/32 of the kernel's support refined by linear
-    interpolation (so it moves with the flow, not with where the last particle sits)."""
+    depth (so it moves with the flow, not with where the last particle sits): searched near
+    the outermost particles whose own interpolated depth exceeds it, on a grid of 1/8 of the
+    kernel's support, and solved exactly (Brent) along the grid rows that may hold the extreme."""
     sc = sim.sc
     kern = sim.point_kernel()
     support = kern.support * (float(kern.lengths.max()) / kern.hs if kern.lengths is not None else 1.0)
@@ -134,7 +134,8 @@ def _contour_edge(depth_at, a, b, wet, depth, support, flat=False, b_min=-np.inf
     support of the wet particles with the largest a (b: the other coordinate; flat: b is 0)."""
     a_top = float(a[wet].max())
     near = wet & (a > a_top - support)
-    step = support / 32
+    step = support / 8  # the rows only bracket the crossing, which Brent then solves; between rows the
+    # contour's tip is missed by at most its sagitta over half a row, (step / 2)^2 / (2 R) ~ support / 500
     ga = np.arange(a_top - support, a_top + support + step, step)
     if flat:
         gb = np.zeros(1)
@@ -145,7 +146,7 @@ def _contour_edge(depth_at, a, b, wet, depth, support, flat=False, b_min=-np.inf
     rows = np.flatnonzero((h > 0).any(axis=1))
     if not len(rows):
         return a_top
-    last = np.array([np.flatnonzero(h[r] > 0)[-1] for r in rows])
+    last = h.shape[1] - 1 - np.argmax((h[rows] > 0)[:, ::-1], axis=1)  # each row's last wet point
     if last.max() + 1 >= len(ga):  # still wet at the window's edge (cannot happen within one support)
         return float(ga[-1])
     # the crossing on each row, linearly interpolated, then solved exactly on the rows that may hold the largest
