@@ -261,7 +261,8 @@ resolution shown converged in "Laboratory scenes: resolution" (in "Barrier loads
 (`&observations outline_depth`, 1 mm; docs/physics.md, "Diagnostics"). The USGS case runs the channel phase of `inputs/usgs_flume.nml`
 (quasi-2-D, B = 10, as the scene's run up to the hand-over; every USGS observation lies in
 the channel) at the paper's count of about 1500 particles (1504, {usgs_particles} in the ensemble), where the mouth arrival
-agrees with the 2x and 4x levels of "Barrier loads" within 0.1 s (9.01, 8.94, 8.91 s). "Hungr" is `&material turbulence =
+agrees with the 2x and 4x levels of "Barrier loads" within 0.1 s (9.01, 8.98, 8.96 s with the scene's shock
+capturing); the arrivals at the gauges (2, 32, 66 m) and the peak depths have no resolution study of their own. "Hungr" is `&material turbulence =
 'hungr'`, the turbulent deceleration `g |U|^2/(xi h)`; "printed" is eq. 26 as printed,
 `g_n |U|^2/xi` (docs/physics.md). Water is viscous and has no turbulent term. Misfit `J` as
 in `dasph calibrate`: the RMS of (model - observed)/observed over the scene's observations.
