@@ -123,6 +123,10 @@ def test_handover_conserves_volume_and_momentum_to_round_off():
     assert np.all(p3.v[:nf3] == 0) and np.all(p3.ky[:nf3] == 1.0)
     np.testing.assert_array_equal(np.sort(p3.kx[:nf3]), np.sort(np.repeat(kx1, 20)))
     assert "periodic_sides" in sim.active and "handover" in sim.active
+    # the kernel's length in slice spacings, as reported: B sqrt(mean V/h) of the new set over dy
+    slices, dy, rel = sim.handover_slices
+    assert (slices, dy) == (20, pytest.approx(0.02, rel=1e-12))
+    assert rel == pytest.approx(4.0 * np.sqrt(np.mean(p3.vol[:nf3] / p3.h[:nf3])) / 0.02, rel=1e-3)
 
 
 def test_handover_happens_when_the_front_reaches_the_channel_end():

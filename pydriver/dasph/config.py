@@ -143,7 +143,8 @@ SCHEMA: dict[str, list[Key]] = {
            "box: d(depth)/ds, so depth = depth + depth_gradient (s - s_max) (a sloping free surface)"),
         _k("spacing", "float", NONE, "m", "lattice spacing (give spacing or n_particles)", positive=True),
         _k("spacing_y", "float", NONE, "m",
-           "box, dims = 2: cross-slope lattice spacing (default: spacing); also the hand-over's slice spacing",
+           "box, dims = 2: cross-slope lattice spacing (default: spacing); also the hand-over's slice spacing "
+           "(keep the 2-D kernel at least 2.4 slice spacings long: the run's log reports it)",
            positive=True),
         _k("n_particles", "int", NONE, "-", "box: number of particles (sets spacing); give spacing or this",
            positive=True),

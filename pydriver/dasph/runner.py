@@ -189,7 +189,11 @@ class StopRequest:
 
 
 CHECKPOINT = "checkpoint.npz"
-CHECKPOINT_FORMAT = 2
+# the 2-D kernel's length in slice spacings at the hand-over from which the slices sample it
+# well enough: measured, the confined and quasi-2-D free fields of the USGS scene then agree
+# within 3 % at every line, at 1.7 they part by up to 12 % (docs/validation.md)
+SLICES_RESOLVED = 2.4
+CHECKPOINT_FORMAT = 3  # 3: the hand-over's slices (Simulation.handover_slices)
 
 
 def released_volume(sc, sim) -> float:
@@ -304,7 +308,13 @@ class _Run:
         dims = sim.dims
         sim.check_events()
         if sim.dims != dims:
-            self.log(f"dasph: hand-over to quasi-3-D at t = {sim.t:.3f} s ({sim.p.n_fluid} particles)")
+            slices, dy, rel = sim.handover_slices
+            coarse = "" if rel >= SLICES_RESOLVED else (
+                f"; below {SLICES_RESOLVED:g} the slices are too few for the kernel: gradients along the flow too "
+                "large, across too small while the particles sit on them (docs/validation.md, \"Why the two free "
+                "fields part at 10 m\"); a smaller release spacing_y refines them")
+            self.log(f"dasph: hand-over to quasi-3-D at t = {sim.t:.3f} s ({sim.p.n_fluid} particles on {slices} "
+                     f"slices {dy:.4g} m apart; kernel length {rel:.2f} slice spacings{coarse})")
         self.tick(sim)
         self.since_checkpoint += dt
         bar.update(sim.t, sim.steps, sim.p.n_fluid)
@@ -626,6 +636,8 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
         summary["settled_by"] = run.settled_by
     if sim.handover_time is not None:
         summary["handover_time_s"] = sim.handover_time
+        summary["handover_slices"], summary["handover_slice_spacing_m"], summary["handover_length_over_slice"] = \
+            sim.handover_slices
     edge = next((t for t in sim.terms if t.name == "basin_edge"), None)
     if edge is not None:  # the mouth line beside the channel, where the basin's bed begins
         summary["particles_held_on_mouth_line"] = len(edge.held_particles)

@@ -63,6 +63,7 @@ class Simulation:
             self.active.append("handover")
         self.handover_pending = sc.scene.handover
         self.handover_time = None
+        self.handover_slices = None  # (slices, their spacing dy, the 2-D kernel's length over dy)
         nm = sc.numerics
         self.B = nm.B_channel if self.handover_pending else nm.B
         self.cfl = nm.cfl
@@ -507,7 +508,7 @@ class Simulation:
     # term state that outlives a step (everything else a term holds is recomputed every step)
     _TERM_STATE = {"walls": ("pending",), "periodic_sides": ("wrapped",), "basin_edge": ("held", "held_particles")}
     _SCALARS = ("t", "steps", "rejected", "dt_prev", "dims", "B", "gate_open", "handover_pending",
-                "handover_time", "l0", "l_measured", "l_history", "depth_length")
+                "handover_time", "handover_slices", "l0", "l_measured", "l_history", "depth_length")
 
     def state(self) -> dict:
         """Everything needed to continue this run bit for bit, between two steps: the
@@ -573,6 +574,9 @@ class Simulation:
         self.dt_prev = None
         self.handover_pending = False
         self.handover_time = self.t
+        # the 2-D kernel's length in slice spacings: below SLICES_RESOLVED the slices are too
+        # few for it (docs/validation.md, "Why the two free fields part at 10 m")
+        self.handover_slices = (len(y_lat), dy, self.kernel.hs / dy)
 
     def front(self) -> float:
         """Most downstream fluid position along s (m)."""
