@@ -45,9 +45,11 @@ module adaptive_smoothing
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
-            adaptive_pressure_sums, adaptive_point_sums, scaled_weight
+            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, scaled_weight
 
   real(dp), parameter :: pi = acos(-1.0_dp)
+  ! the terms of antisymmetric_pair_sums
+  integer, parameter :: PAIR_EARTH_PRESSURE = 1, PAIR_ARTIFICIAL_VISCOSITY = 2
 
   !> Dimensionless constants of a kernel family: W(r, l) = cw / l^D w(q), and so on.
   type :: shape_t
@@ -446,44 +448,74 @@ contains
     real(dp), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
     type(shape_t), intent(in) :: sh
     real(dp), intent(inout) :: ax(nt), ay(nt)
+    real(dp) :: none(1)
+
+    call antisymmetric_pair_sums(PAIR_EARTH_PRESSURE, nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, &
+                                 none, none, none, none, 0.0_dp, 0.0_dp, sh, nstart, nbr, nstrip, strip_first, &
+                                 strip_members, ax, ay)
+  end subroutine adaptive_pressure_sums
+
+  !> Monaghan-type artificial viscosity with per-particle lengths, added to (ax, ay) of the
+  !> targets 1..nt (the global length's form, kernel_sums::artificial_viscosity_sums, made
+  !> pair-symmetric):
+  !>   a_i += -sum_j V_j Pi_ij gradbar W_ij,  gradbar W_ij = 1/2 [grad W(r_ij, l_i) + grad W(r_ij, l_j)],
+  !>   Pi_ij = -alpha cbar_ij mu_ij / hbar_ij  where v_ij . r_ij < 0 (approaching), else 0,
+  !>   mu_ij = l_ij (v_ij . r_ij) / (r_ij^2 + eps l_ij^2),  l_ij = (l_i + l_j) / 2,
+  !> cbar, hbar the means of the pair's wave speeds (wave) and depths (depth).  Pi_ij and
+  !> gradbar W_ij are symmetric in i, j up to the sign of r_ij, so a pair's forces V_i V_j
+  !> Pi_ij gradbar W_ij are equal and opposite: momentum is conserved pairwise.  The kernels'
+  !> mean without the grad-h factor, as the viscous sums: the term dissipates, it does not
+  !> derive from the energy; with equal lengths it is the global length's term exactly.
+  !> Ghosts (at rest) and periodic copies act as neighbours only, with the depths and wave
+  !> speeds given.  Lists and strips as adaptive_pair_sums.
+  subroutine adaptive_artificial_viscosity(nt, n, x, y, u, v, vol, l, depth, wave, alpha, eps, sh, nstart, nbr, &
+                                           nstrip, strip_first, strip_members, ax, ay)
+    integer(ip), intent(in) :: nt, n, nstart(n + 1), nbr(*), nstrip
+    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
+    real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), depth(n), wave(n), alpha, eps
+    type(shape_t), intent(in) :: sh
+    real(dp), intent(inout) :: ax(nt), ay(nt)
+    real(dp) :: none(1)
+
+    call antisymmetric_pair_sums(PAIR_ARTIFICIAL_VISCOSITY, nt, nt, n, x, y, vol, l, none, none, none, none, &
+                                 u, v, depth, wave, alpha, eps, sh, nstart, nbr, nstrip, strip_first, &
+                                 strip_members, ax, ay)
+  end subroutine adaptive_artificial_viscosity
+
+  !> The sweep of the pair forces that are equal and opposite: for each listed pair (a, b) a
+  !> force F_ab per unit volume squared (of the term `term`), a getting -V_b F_ab and b
+  !> +V_a F_ab.  The strips in three colours (the module's comment): the sums do not depend
+  !> on the thread count.  Arrays a term does not use may have length 1.
+  subroutine antisymmetric_pair_sums(term, nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, u, v, depth, wave, &
+                                     alpha, eps, sh, nstart, nbr, nstrip, strip_first, strip_members, ax, ay)
+    integer, intent(in) :: term
+    integer(ip), intent(in) :: nt, nown, n, nstart(n + 1), nbr(*), nstrip
+    integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
+    real(dp), intent(in) :: x(n), y(n), vol(n), l(n), omega(*), pxx(*), pxy(*), pyy(*)
+    real(dp), intent(in) :: u(*), v(*), depth(*), wave(*), alpha, eps
+    type(shape_t), intent(in) :: sh
+    real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, r, fa, fb, cxx, cxy, cyy, fx, fy, sx, sy, va
-    real(dp) :: axx, axy, ayy, bxx, bxy, byy
-    logical :: a_ghost
+    real(dp) :: dx, dy, r, fx, fy, sx, sy, va
 
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, r, fa, fb, cxx, cxy, cyy, fx, fy, sx, sy, va, axx, axy, ayy, &
-      !$omp bxx, bxy, byy, a_ghost)
+      !$omp private(t, a, b, k, dx, dy, r, fx, fy, sx, sy, va)
       do s = colour, nstrip, 3
         do t = strip_first(s), strip_first(s + 1) - 1
           a = strip_members(t)
           va = vol(a)
-          a_ghost = a > nt .and. a <= nown
           sx = 0.0_dp; sy = 0.0_dp
           do k = nstart(a), nstart(a + 1) - 1
             b = nbr(k)
-            ! a ghost's P is its partner's (a pair of a ghost and a copy is never listed)
-            if (a_ghost) then
-              axx = pxx(b); axy = pxy(b); ayy = pyy(b)
-            else
-              axx = pxx(a); axy = pxy(a); ayy = pyy(a)
-            end if
-            if (b > nt .and. b <= nown) then
-              bxx = axx; bxy = axy; byy = ayy
-            else
-              bxx = pxx(b); bxy = pxy(b); byy = pyy(b)
-            end if
             dx = x(a) - x(b)
             dy = y(a) - y(b)
             r = sqrt(dx * dx + dy * dy)
-            fa = gradient(sh, r, 1.0_dp / l(a)) / omega(a)
-            fb = gradient(sh, r, 1.0_dp / l(b)) / omega(b)
-            cxx = axx * fa + bxx * fb
-            cxy = axy * fa + bxy * fb
-            cyy = ayy * fa + byy * fb
-            fx = 0.5_dp * (cxx * dx + cxy * dy)
-            fy = 0.5_dp * (cxy * dx + cyy * dy)
+            if (term == PAIR_EARTH_PRESSURE) then
+              call pressure_pair(a, b, dx, dy, r, fx, fy)
+            else
+              call viscosity_pair(a, b, dx, dy, r, fx, fy)
+            end if
             sx = sx - vol(b) * fx
             sy = sy - vol(b) * fy
             if (b <= nt) then
@@ -499,7 +531,57 @@ contains
       end do
       !$omp end parallel do
     end do
-  end subroutine adaptive_pressure_sums
+
+  contains
+
+    !> 1/2 [P_a grad W(l_a)/Omega_a + P_b grad W(l_b)/Omega_b]; a ghost's P is its
+    !> partner's (a pair of a ghost and a copy is never listed).
+    pure subroutine pressure_pair(a, b, dx, dy, r, fx, fy)
+      integer(ip), intent(in) :: a, b
+      real(dp), intent(in) :: dx, dy, r
+      real(dp), intent(out) :: fx, fy
+      real(dp) :: fa, fb, cxx, cxy, cyy, axx, axy, ayy, bxx, bxy, byy
+
+      if (a > nt .and. a <= nown) then
+        axx = pxx(b); axy = pxy(b); ayy = pyy(b)
+      else
+        axx = pxx(a); axy = pxy(a); ayy = pyy(a)
+      end if
+      if (b > nt .and. b <= nown) then
+        bxx = axx; bxy = axy; byy = ayy
+      else
+        bxx = pxx(b); bxy = pxy(b); byy = pyy(b)
+      end if
+      fa = gradient(sh, r, 1.0_dp / l(a)) / omega(a)
+      fb = gradient(sh, r, 1.0_dp / l(b)) / omega(b)
+      cxx = axx * fa + bxx * fb
+      cxy = axy * fa + bxy * fb
+      cyy = ayy * fa + byy * fb
+      fx = 0.5_dp * (cxx * dx + cxy * dy)
+      fy = 0.5_dp * (cxy * dx + cyy * dy)
+    end subroutine pressure_pair
+
+    !> Pi_ab gradbar W_ab of adaptive_artificial_viscosity; zero for a receding pair.
+    pure subroutine viscosity_pair(a, b, dx, dy, r, fx, fy)
+      integer(ip), intent(in) :: a, b
+      real(dp), intent(in) :: dx, dy, r
+      real(dp), intent(out) :: fx, fy
+      real(dp) :: vr, lab, pij
+
+      vr = (u(a) - u(b)) * dx + (v(a) - v(b)) * dy
+      if (vr >= 0.0_dp) then
+        fx = 0.0_dp; fy = 0.0_dp
+        return
+      end if
+      lab = 0.5_dp * (l(a) + l(b))
+      pij = -alpha * 0.5_dp * (wave(a) + wave(b)) * lab * vr &
+            / ((r * r + eps * lab * lab) * max(0.5_dp * (depth(a) + depth(b)), tiny(1.0_dp))) &
+            * 0.5_dp * (gradient(sh, r, 1.0_dp / l(a)) + gradient(sh, r, 1.0_dp / l(b)))
+      fx = pij * dx
+      fy = pij * dy
+    end subroutine viscosity_pair
+
+  end subroutine antisymmetric_pair_sums
 
   !> Scatter sums at points p: wsum(p) = sum_j W(|p - x_j|, l_j) and
   !> out(p, c) = sum_j vals(j, c) W(|p - x_j|, l_j) over the particles j <= jmax, each

@@ -541,6 +541,21 @@ subroutine adaptive_pressure_sums(nt, nown, n, ncap, nstrip, x, y, vol, l, omega
                      nstrip, strip_first, strip_members, ax, ay)
 end subroutine adaptive_pressure_sums
 
+subroutine adaptive_artificial_viscosity(nt, n, ncap, nstrip, x, y, u, v, vol, l, h, c, alpha, eps, family, dims, &
+                                         nstart, nbr, strip_first, strip_members, ax, ay)
+  ! Monaghan-type artificial viscosity with per-particle lengths, pair-symmetric (l_ij and
+  ! the kernels' mean; adaptive_smoothing::adaptive_artificial_viscosity), added to ax, ay.
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use adaptive_smoothing, only: make_shape, av_impl => adaptive_artificial_viscosity
+  implicit none
+  integer(c_int), intent(in) :: nt, n, ncap, nstrip, family, dims
+  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), h(n), c(n), alpha, eps
+  integer(c_int), intent(in) :: nstart(n + 1), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  real(c_double), intent(inout) :: ax(nt), ay(nt)
+  call av_impl(nt, n, x, y, u, v, vol, l, h, c, alpha, eps, make_shape(family, dims), nstart, nbr, nstrip, &
+               strip_first, strip_members, ax, ay)
+end subroutine adaptive_artificial_viscosity
+
 subroutine earth_pressure_tensor(n, gn, kx, ky, ex, ey, pxx, pxy, pyy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use momentum, only: tensor_impl => earth_pressure_tensor

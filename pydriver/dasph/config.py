@@ -693,10 +693,6 @@ def validate(sc: Scene) -> Scene:
         elif sc.monitor.free_field:
             _check_B(p, "B", nm.B, nm.kernel, 1, "also used by the quasi-2-D free-field run")
     alpha = artificial_viscosity(sc)
-    if alpha > 0.0 and nm.smoothing == "particle":
-        raise InputError(p, "numerics", "artificial_viscosity",
-                         "is implemented for smoothing = 'global' only (one smoothing length), got smoothing = "
-                         "'particle'")
     if alpha > AV_ALPHA_HIGH:
         warnings.warn(f"{p}: &numerics artificial_viscosity: {alpha:g} is above "
                       f"{AV_ALPHA_HIGH:g}; Monaghan's values are 0.5-1, larger ones smear fronts and bores over "

@@ -429,6 +429,22 @@ def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel
                                  **kern.shape_args())
 
 
+def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kernel, alpha: float, eps: float, ax,
+                                  ay, nt: int) -> None:
+    """Adds the Monaghan-type artificial viscosity of the approaching pairs with per-particle
+    lengths l to ax[:nt], ay[:nt]: the global form with l_ij = (l_i + l_j)/2 in mu_ij and the
+    mean of the two kernels' gradients, so that each pair's forces are equal and opposite
+    (adaptive_smoothing::adaptive_artificial_viscosity); u, v, vol, h (depth) and c (wave
+    speed) over the neighbour set, lists from Neighbours.build_adaptive."""
+    require(h, c)
+    n = nb.n
+    _core.adaptive_artificial_viscosity(nt=nt, n=n, x=nb.x, y=nb.y, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], h=h[:n],
+                                        c=c[:n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt],
+                                        nstart=nb.nstart[: n + 1], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
+                                        strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
+                                        **kern.shape_args())
+
+
 def adaptive_point_sums(px, py, nb: Neighbours, vals: np.ndarray, kern: Kernel, jmax: int | None = None):
     """(sum_j W_j(p), sum_j vals[j, c] W_j(p)) at points p, each particle j <= jmax of the
     set binned in nb weighted with its own kernel W(|p - x_j|, l_j) (kern.lengths)."""

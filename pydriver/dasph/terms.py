@@ -263,8 +263,11 @@ class ArtificialViscosity(Term):
     bore (a flow running into its own deposit) has a dissipative width of a few smoothing
     lengths instead of particles passing through each other.  c = sqrt(k g_n h) with
     k = max(k_x, k_y, 1) as in the time step; ghosts (at rest) have k = 1 and g cos(theta) of
-    their place, periodic copies their source's depth and wave speed.  Composed only when
-    alpha > 0: without it nothing here exists."""
+    their place, periodic copies their source's depth and wave speed.  With per-particle
+    lengths (smoothing = 'particle') the same term with l_ij = (l_i + l_j)/2 in mu_ij and the
+    mean of the pair's two kernel gradients, so that the pair forces stay equal and opposite
+    (adaptive_smoothing::adaptive_artificial_viscosity).  Composed only when alpha > 0:
+    without it nothing here exists."""
     name = "artificial_viscosity"
     hooks = ("drive",)
     eps = 0.01  # mu_ij = l v.r / (r^2 + eps l^2): keeps mu finite as r -> 0 (Monaghan 1992)
@@ -301,9 +304,12 @@ class ArtificialViscosity(Term):
             src = np.abs(t.src[: m - n]) - 1
             h[n:m] = h[src]
             c[n:m] = c[src]
-        engine.artificial_viscosity(sim.nb, sim.all_particles("u"), sim.all_particles("v"),
-                                    sim.all_particles("vol"), h, c, sim.kernel, self.alpha, self.eps, sim.ax, sim.ay,
-                                    nf)
+        u, v, vol = sim.all_particles("u"), sim.all_particles("v"), sim.all_particles("vol")
+        if sim.adaptive:  # the pair-symmetric form over the lists by the larger support
+            engine.adaptive_artificial_viscosity(sim.nb, u, v, vol, sim.all_particles("l"), h, c, sim.kernel,
+                                                 self.alpha, self.eps, sim.ax, sim.ay, nf)
+        else:
+            engine.artificial_viscosity(sim.nb, u, v, vol, h, c, sim.kernel, self.alpha, self.eps, sim.ax, sim.ay, nf)
 
     def dt_limit(self, sim):
         """The viscous limit 0.125 l^2 / nu with the artificial viscosity's
