@@ -66,9 +66,11 @@ def test_pair_sum_is_monaghans_form_and_conserves_momentum(rng, dims, kernel):
     assert np.all(ax == 0.0) and np.all(ay == 0.0)
 
 
-def test_momentum_conserved_across_periodic_sides(rng):
+@pytest.mark.parametrize("smoothing", ["global", "particle"])
+def test_momentum_conserved_across_periodic_sides(rng, smoothing):
     """Quasi-3-D channel with periodic sides: the copies carry their sources' depth, wave
-    speed and velocity, so the pairs across the seam cancel as well."""
+    speed, velocity (and with per-particle lengths their length), so the pairs across the
+    seam cancel as well."""
     sc = build_scene({
         "scene": {"dims": 2, "t_end": 1.0},
         "material": {"rheology": "frictionless"},
@@ -76,7 +78,7 @@ def test_momentum_conserved_across_periodic_sides(rng):
                        "channel_end": 20.0},
         "release": {"s_min": -2.0, "s_max": 2.0, "y_min": -0.5, "y_max": 0.5, "depth": 0.5, "spacing": 0.05},
         "boundaries": {"periodic_sides": True},
-        "numerics": {"B": 4.0, "artificial_viscosity": ALPHA},
+        "numerics": {"B": 4.0, "artificial_viscosity": ALPHA, "smoothing": smoothing},
     })
     sim = Simulation(sc)
     p, nf = sim.p, sim.p.n_fluid
@@ -100,13 +102,13 @@ H0, H1, DS, T = 1.0, 0.1, 0.02, 1.5
 LEFT, RIGHT = -12.0, 8.0  # far enough that neither end's own collapse reaches the compared region by T
 
 
-def stoker_run(alpha):
+def stoker_run(alpha, smoothing="global"):
     raw = {
         "scene": {"dims": 1, "t_end": T},
         "material": {"rheology": "frictionless"},
         "topography": {"seg_length": [100.0], "seg_slope": [0.0], "s_start": -50.0},
         "release": {"s_min": LEFT, "s_max": RIGHT, "depth": H0, "spacing": DS},
-        "numerics": {"B": 10.0},
+        "numerics": {"B": 10.0, "smoothing": smoothing},
     }
     if alpha is not None:
         raw["numerics"]["artificial_viscosity"] = alpha
@@ -176,6 +178,23 @@ def test_stoker_bore_with_artificial_viscosity(stoker_pair):
     assert av["tv"] <= 0.5 * plain["tv"], (plain, av)
 
 
+def test_stoker_bore_with_artificial_viscosity_and_per_particle_lengths():
+    """The same dam break with one length per particle: with alpha = 1 the bore runs at
+    Stoker's speed (within one reference length at T), the plateau's median depth holds h_m
+    within 2 % and E is at most 0.01 (measured 0.0076; 0.037 without it, its bore 0.8 m
+    behind Stoker's).  Its plateau is rougher than with one length (particle depths' total
+    variation 0.34 against 0.016 m): the shallow layer's particles (a tenth of the volume)
+    overrun by the bore take a tenth of the plateau's length (0.05 against 0.50 m) and scatter
+    (depth sd 0.022 against 0.006 m), so there is no bound on that here."""
+    sim = stoker_run(ALPHA, "particle")
+    assert "artificial_viscosity" in sim.active and sim.adaptive
+    av = plateau_measures(sim)
+    hm, um, S = stoker_state(H0, H1, G)
+    assert abs(av["bore"] - S * T) <= av["l"], av
+    assert av["hm"] == pytest.approx(hm, rel=0.02), av
+    assert stoker_error(sim) <= 0.01
+
+
 def small_layer(**numerics):
     return build_scene({"scene": {"dims": 1}, "material": {"rheology": "frictionless"},
                         "topography": {"seg_length": [100.0], "s_start": -50.0},
@@ -201,10 +220,9 @@ def test_bad_alpha_is_an_input_error(value, match):
     assert err.value.group == "numerics" and err.value.key == "artificial_viscosity"
 
 
-def test_alpha_with_particle_lengths_is_an_input_error():
-    with pytest.raises(InputError, match="smoothing = 'global' only") as err:
-        small_layer(artificial_viscosity=0.5, smoothing="particle")
-    assert err.value.key == "artificial_viscosity"
+def test_alpha_with_particle_lengths_is_composed():
+    """The per-particle form (tests/test_particle_lengths.py) is accepted and composed."""
+    assert "artificial_viscosity" in Simulation(small_layer(artificial_viscosity=0.5, smoothing="particle")).active
 
 
 def test_large_alpha_warns():

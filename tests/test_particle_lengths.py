@@ -1,8 +1,10 @@
 """One smoothing length per particle (&numerics smoothing = 'particle', fortran/adaptive_smoothing.f90):
 l_i consistent with its own depth sum to the stated tolerance; every sum against a brute-force
 evaluation over all pairs with unequal lengths; pairwise momentum conservation of the pressure
-sums; the depth field's volume; 1 and 2 threads bit-identical through a quasi-3-D run with
-ghost walls, periodic copies and the gate; the hand-over; a checkpoint resumed bit for bit."""
+sums; the artificial viscosity's pair-symmetric form (brute force, momentum, the global form
+at equal lengths, nothing between receding particles, thread counts); the depth field's
+volume; 1 and 2 threads bit-identical through a quasi-3-D run with ghost walls, periodic
+copies and the gate; the hand-over; a checkpoint resumed bit for bit."""
 import math
 from pathlib import Path
 
@@ -117,6 +119,104 @@ def test_pressure_sums_conserve_momentum_pairwise(cloud):
     assert abs(np.sum(c["vol"] * c["dhdy"])) < 1e-14 * scale
 
 
+AV_ALPHA, AV_EPS = 1.0, 0.01
+
+
+def _wave_speeds(c):
+    """c = sqrt(k g h) with k between 1 and 4 at random (the term's c = sqrt(k g_n h))."""
+    return np.sqrt(9.81 * c["h"]) * np.random.default_rng(3).uniform(1.0, 2.0, len(c["h"]))
+
+
+def _particle_av(nb, c, u, v, l, wave, n):
+    ax, ay = np.zeros(n), np.zeros(n)
+    engine.adaptive_artificial_viscosity(nb, u, v, c["vol"], l, c["h"], wave, c["kern"], AV_ALPHA, AV_EPS, ax, ay, n)
+    return ax, ay
+
+
+def test_artificial_viscosity_equals_brute_force_and_conserves_momentum(cloud):
+    """a_i = -sum_j V_j Pi_ij 1/2 [grad W(l_i) + grad W(l_j)], Pi_ij = -alpha cbar mu_ij / hbar for
+    v_ij . r_ij < 0, mu_ij = l_ij v.r / (r^2 + eps l_ij^2), l_ij = (l_i + l_j)/2, over all pairs in
+    NumPy with the cloud's unequal lengths (threefold), to 1e-13 of the largest; the pair forces
+    cancel: sum_i V_i a_i = 0 to 1e-14 of sum_i V_i |a_i| (round-off; measured 3e-17)."""
+    c = cloud
+    n = len(c["x"])
+    wave = _wave_speeds(c)
+    ax, ay = _particle_av(c["nb"], c, c["u"], c["v"], c["l"], wave, n)
+    dx, dy, d, _, f, _ = _brute(c)
+    l, h, vol = c["l"], c["h"], c["vol"]
+    lab = 0.5 * (l[:, None] + l[None, :])
+    vr = (c["u"][:, None] - c["u"][None, :]) * dx + (c["v"][:, None] - c["v"][None, :]) * dy
+    mu = lab * vr / (d * d + AV_EPS * lab * lab)
+    pi = np.where(vr < 0, -AV_ALPHA * 0.5 * (wave[:, None] + wave[None, :]) * mu / (0.5 * (h[:, None] + h[None, :])),
+                  0.0) * 0.5 * (f(l[:, None]) + f(l[None, :]))
+    ex, ey = -(vol[None, :] * pi * dx).sum(1), -(vol[None, :] * pi * dy).sum(1)
+    np.testing.assert_allclose(ax, ex, rtol=0, atol=1e-13 * np.abs(ex).max())
+    np.testing.assert_allclose(ay, ey, rtol=0, atol=1e-13 * np.abs(ey).max())
+    assert abs(np.sum(vol * ax)) < 1e-14 * np.sum(vol * np.abs(ax))
+    assert abs(np.sum(vol * ay)) < 1e-14 * np.sum(vol * np.abs(ay))
+
+
+def test_artificial_viscosity_at_equal_lengths_is_the_global_form(cloud):
+    """With every l_i = 0.6 m the per-particle term over the lists by the larger support equals
+    the global length's (kernel_sums::artificial_viscosity_sums, straight from the cells, an
+    independent implementation) to 1e-12 of the largest acceleration."""
+    c = cloud
+    n = len(c["x"])
+    wave = _wave_speeds(c)
+    l = np.full(n, c["kern"].hs)
+    nb = engine.Neighbours()
+    nb.bin(c["x"], c["y"], c["kern"].support)
+    nb.build_adaptive(n, l)
+    ax, ay = _particle_av(nb, c, c["u"], c["v"], l, wave, n)
+    glob = engine.Neighbours()
+    glob.build(c["x"], c["y"], n, c["kern"].support)
+    bx, by = np.zeros(n), np.zeros(n)
+    engine.artificial_viscosity(glob, c["u"], c["v"], c["vol"], c["h"], wave, engine.Kernel("poly6", 2, 0.6),
+                                AV_ALPHA, AV_EPS, bx, by, n)
+    assert np.abs(bx).max() > 0
+    np.testing.assert_allclose(ax, bx, rtol=0, atol=1e-12 * np.abs(bx).max())
+    np.testing.assert_allclose(ay, by, rtol=0, atol=1e-12 * np.abs(by).max())
+
+
+def test_artificial_viscosity_does_nothing_between_receding_particles(cloud):
+    """A uniformly expanding field U = (x, y) (every pair separating, v_ij . r_ij = r_ij^2 > 0)
+    feels exactly nothing; reversed (every pair approaching) every particle feels it, and it
+    only dissipates: its power sum_i V_i a_i . U_i is negative (each pair's -V_i V_j Pi_ij
+    gradbar W . v_ij is at most zero)."""
+    c = cloud
+    n = len(c["x"])
+    wave = _wave_speeds(c)
+    ax, ay = _particle_av(c["nb"], c, c["x"].copy(), c["y"].copy(), c["l"], wave, n)
+    assert np.all(ax == 0.0) and np.all(ay == 0.0)
+    u, v = -c["x"], -c["y"]
+    ax, ay = _particle_av(c["nb"], c, u, v, c["l"], wave, n)
+    assert np.all(np.hypot(ax, ay) > 0)
+    assert np.sum(c["vol"] * (ax * u + ay * v)) < 0
+
+
+def test_artificial_viscosity_is_identical_on_1_and_2_threads():
+    """4000 particles (above the threads' threshold), unequal lengths: bit for bit."""
+    rng = np.random.default_rng(4)
+    n = 4000
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 10, n)
+    vol = 0.02 * (1 + 2 * np.exp(-((x - 10) ** 2) / 8)) * rng.uniform(0.5, 1.5, n)
+    c = {"vol": vol, "kern": engine.Kernel("poly6", 2, 0.6), "h": np.zeros(n)}
+    nb = engine.Neighbours()
+    nb.bin(x, y, c["kern"].support)
+    l = np.full(n, 0.6)
+    engine.particle_lengths(nb, vol, c["kern"], B, l, c["h"], np.zeros(n), np.zeros(n, np.int32), n, 10.0)
+    nb.build_adaptive(n, l.copy())
+    u, v = rng.normal(size=n), rng.normal(size=n)
+    out = []
+    for threads in (1, 2):
+        engine.set_threads(threads)
+        out.append(_particle_av(nb, c, u, v, l, _wave_speeds(c), n))
+    engine.set_threads(1)
+    for a, b in zip(*out):
+        assert np.abs(a).max() > 0
+        np.testing.assert_array_equal(a, b)
+
+
 def test_every_pair_is_listed_once_by_the_larger_support(cloud):
     c = cloud
     a, b = c["nb"].owned_pairs()
@@ -155,13 +255,16 @@ def _run_lab(sc):
     return sim, v0
 
 
-def test_quasi_3d_run_with_walls_copies_and_gate_is_identical_on_1_and_2_threads():
+@pytest.mark.parametrize("extra", [(), ("numerics.artificial_viscosity=0.5",)], ids=["plain", "shock_capturing"])
+def test_quasi_3d_run_with_walls_copies_and_gate_is_identical_on_1_and_2_threads(extra):
     """The lab water scene (ghost back wall and gate, periodic sides, the gate opened after
-    settling): positions, velocities, depths and lengths bit for bit on 1 and 2 threads; the
-    volume exactly kept; every length consistent (no cap, no failed iteration)."""
+    settling), without and with the artificial viscosity (ghosts and copies among its pairs):
+    positions, velocities, depths and lengths bit for bit on 1 and 2 threads; the volume
+    exactly kept; every length consistent (no cap, no failed iteration)."""
     out = []
     for threads in (1, 2):
-        sim, v0 = _run_lab(_lab(threads))
+        sim, v0 = _run_lab(_lab(threads, *extra))
+        assert ("artificial_viscosity" in sim.active) == bool(extra)
         nf = sim.p.n_fluid
         out.append([getattr(sim.p, k)[:nf].copy() for k in ("x", "y", "u", "v", "h", "l")])
         assert sim.gate_open and sim.p.fluid_volume() == pytest.approx(v0, rel=1e-13)
@@ -287,7 +390,7 @@ def test_the_usgs_head_box_with_per_particle_lengths_and_earth_pressure_drains_s
     sc = load_scene(ROOT / "inputs" / "usgs_flume.nml",
                     ["numerics.smoothing='particle'", "numerics.threads=1", "boundaries.gate=.false.",
                      "release.spacing=0.00625",
-                     "numerics.artificial_viscosity=0.0"])  # the scene's shock capturing has no per-particle form
+                     "numerics.artificial_viscosity=0.0"])  # as measured: the earth pressure's form alone
     sim = Simulation(sc)
     assert sim.dims == 1 and "earth_pressure" in sim.active
     h0 = sim.p.h[: sim.p.n_fluid].max()
