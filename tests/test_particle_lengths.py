@@ -315,6 +315,36 @@ def test_a_state_taken_mid_run_continues_bit_for_bit():
         np.testing.assert_array_equal(getattr(sim.p, k)[:nf], getattr(resumed.p, k)[:nf])
 
 
+def test_a_state_taken_after_the_hand_over_keeps_the_ghosts_lengths():
+    """A checkpoint of the quasi-3-D phase with a back wall: the resumed run's ghosts keep the
+    2-D lengths they had (not the channel phase's B_channel and 1-D form, which the set-up of
+    a fresh simulation would give them), so it continues bit for bit."""
+    from dasph.config import build_scene
+    sc = build_scene({
+        "scene": {"dims": 2, "t_end": 1.0, "handover": True},
+        "material": {"rheology": "frictionless"},
+        "topography": {"seg_length": [200.0], "seg_slope": [20.0], "s_start": -100.0, "channel_end": 1.5,
+                       "channel_width": 0.4, "basin_width": 20.0},
+        "release": {"s_min": -1.0, "s_max": 1.0, "y_min": -0.2, "y_max": 0.2, "depth": 0.5, "spacing": 0.02},
+        "boundaries": {"periodic_sides": True, "back_wall": True},
+        "numerics": {"B": B, "B_channel": 10.0, "smoothing": "particle", "threads": 1},
+    })
+    sim = Simulation(sc)
+    while sim.dims == 1:
+        sim.step()
+        sim.check_events()
+    sim.step()
+    assert sim.p.n > sim.p.n_fluid  # the wall's ghosts are there
+    resumed = Simulation.from_state(sc, {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                                         for k, v in sim.state().items()})
+    np.testing.assert_array_equal(resumed.p.l, sim.p.l)
+    for _ in range(5):
+        for s in (sim, resumed):
+            s.step()
+    for k in ("x", "y", "u", "v", "h", "l"):
+        np.testing.assert_array_equal(getattr(sim.p, k), getattr(resumed.p, k))
+
+
 def test_earth_pressure_sums_equal_brute_force_and_conserve_momentum(cloud):
     """a_i = -1/2 sum_j V_j [P_i grad W(l_i)/Omega_i + P_j grad W(l_j)/Omega_j] with a random
     symmetric tensor P per particle, over all pairs in NumPy; sum_i V_i a_i = 0 to round-off."""

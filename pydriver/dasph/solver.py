@@ -539,6 +539,8 @@ class Simulation:
             sim.replace_particles(p)
         for k in cls._SCALARS:
             setattr(sim, k, state[k])
+        if sim.adaptive:  # the set-up above gave the ghosts the first phase's lengths; they keep their own
+            sim.p.l[:] = state["p_l"]
         sim.kernel = engine.Kernel(sc.numerics.kernel, sim.dims, float(state["hs"]))
         sim.active = list(state["active"])
         for t in sim.terms:
