@@ -275,20 +275,26 @@ def test_quasi_3d_run_with_walls_copies_and_gate_is_identical_on_1_and_2_threads
         np.testing.assert_array_equal(a, b)
 
 
-def test_hand_over_restarts_the_lengths_in_2_d():
-    """A quasi-2-D channel phase (1-D lengths, B_channel) hands over to quasi-3-D with periodic
-    sides: the 2-D lengths start afresh and are consistent with their 2-D depth sums; volume and
-    momentum carried over exactly."""
+def _handover_scene(**boundaries):
+    """A frictionless quasi-2-D channel phase on a 20 deg slope handing over to quasi-3-D
+    with periodic sides at s = 1.5 m, per-particle lengths."""
     from dasph.config import build_scene
-    sc = build_scene({
+    return build_scene({
         "scene": {"dims": 2, "t_end": 1.0, "handover": True},
         "material": {"rheology": "frictionless"},
         "topography": {"seg_length": [200.0], "seg_slope": [20.0], "s_start": -100.0, "channel_end": 1.5,
                        "channel_width": 0.4, "basin_width": 20.0},
         "release": {"s_min": -1.0, "s_max": 1.0, "y_min": -0.2, "y_max": 0.2, "depth": 0.5, "spacing": 0.02},
-        "boundaries": {"periodic_sides": True},
+        "boundaries": {"periodic_sides": True, **boundaries},
         "numerics": {"B": B, "B_channel": 10.0, "smoothing": "particle", "threads": 1},
     })
+
+
+def test_hand_over_restarts_the_lengths_in_2_d():
+    """A quasi-2-D channel phase (1-D lengths, B_channel) hands over to quasi-3-D with periodic
+    sides: the 2-D lengths start afresh and are consistent with their 2-D depth sums; volume and
+    momentum carried over exactly."""
+    sc = _handover_scene()
     sim = Simulation(sc)
     nf = sim.p.n_fluid
     np.testing.assert_allclose(sim.p.l[:nf], 10.0 * sim.p.vol[:nf] / sim.p.h[:nf], rtol=1e-10)
@@ -319,16 +325,7 @@ def test_a_state_taken_after_the_hand_over_keeps_the_ghosts_lengths():
     """A checkpoint of the quasi-3-D phase with a back wall: the resumed run's ghosts keep the
     2-D lengths they had (not the channel phase's B_channel and 1-D form, which the set-up of
     a fresh simulation would give them), so it continues bit for bit."""
-    from dasph.config import build_scene
-    sc = build_scene({
-        "scene": {"dims": 2, "t_end": 1.0, "handover": True},
-        "material": {"rheology": "frictionless"},
-        "topography": {"seg_length": [200.0], "seg_slope": [20.0], "s_start": -100.0, "channel_end": 1.5,
-                       "channel_width": 0.4, "basin_width": 20.0},
-        "release": {"s_min": -1.0, "s_max": 1.0, "y_min": -0.2, "y_max": 0.2, "depth": 0.5, "spacing": 0.02},
-        "boundaries": {"periodic_sides": True, "back_wall": True},
-        "numerics": {"B": B, "B_channel": 10.0, "smoothing": "particle", "threads": 1},
-    })
+    sc = _handover_scene(back_wall=True)
     sim = Simulation(sc)
     while sim.dims == 1:
         sim.step()
