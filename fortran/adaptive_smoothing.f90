@@ -48,6 +48,9 @@ module adaptive_smoothing
             adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, scaled_weight
 
   real(dp), parameter :: pi = acos(-1.0_dp)
+  ! search radius of a length's gather over the length tried (1.25 -> 1.03: the Newton step
+  ! 88 -> 68 ms at 2-D 1e5, results bit-identical; docs/performance.md)
+  real(dp), parameter :: search_margin = 1.03_dp
   ! the terms of antisymmetric_pair_sums
   integer, parameter :: PAIR_EARTH_PRESSURE = 1, PAIR_ARTIFICIAL_VISCOSITY = 2
 
@@ -184,7 +187,10 @@ contains
     do i = 1, nt
       target = B**sh%dims * vol(i)
       li = min(max(l(i), 1.0e-12_dp * l_cap), l_cap)
-      ls = min(1.25_dp * li, l_cap)
+      ! gather within a margin of the guess: from one step to the next a length changes by
+      ! well under the margin (the step moves neighbours by at most C_cfl l), and a longer
+      ! root re-gathers below; a wider margin only adds candidates of zero weight
+      ls = min(search_margin * li, l_cap)
       call gather(i, ls, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, sh%supf, r2, vb, m)
       lo = 0.0_dp
       hi = -1.0_dp
@@ -211,7 +217,7 @@ contains
         end if
         ln = min(ln, l_cap)
         if (ln > ls) then  ! the search must reach the new support
-          ls = min(max(1.25_dp * ln, 1.5_dp * ls), l_cap)
+          ls = min(max(search_margin * ln, 1.5_dp * ls), l_cap)
           call gather(i, ls, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, sh%supf, r2, vb, m)
         end if
         li = ln
