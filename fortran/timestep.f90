@@ -10,8 +10,16 @@ module timestep
 
 contains
 
-  !> c_p = sqrt(k_p max(gn_p, 0) h_p) with k_p = max(kx, ky, 1) (m/s), the wave speed of the
-  !> step-limit diagnostic and the artificial viscosity (in NumPy it took 2.8 ms at 1e5, its
+  !> sqrt(k max(gn, 0) h) with k = max(kx, ky, 1) (m/s): a particle's wave speed, the one
+  !> expression of the step limits and the artificial viscosity.
+  pure elemental function particle_wave_speed(kx, ky, gn, h) result(c)
+    real(dp), intent(in) :: kx, ky, gn, h
+    real(dp) :: c
+    c = sqrt(max(kx, ky, 1.0_dp) * max(gn, 0.0_dp) * h)
+  end function particle_wave_speed
+
+  !> c_p = particle_wave_speed of every particle, the wave speed of the step-limit
+  !> diagnostic and the artificial viscosity (in NumPy it took 2.8 ms at 1e5, its
   !> temporaries written afresh at every call).
   subroutine wave_speed(n, kx, ky, gn, h, c)
     integer(ip), intent(in) :: n
@@ -21,7 +29,7 @@ contains
 
     !$omp parallel do schedule(static) if(n >= min_pointwise)
     do i = 1, n
-      c(i) = sqrt(max(kx(i), ky(i), 1.0_dp) * max(gn(i), 0.0_dp) * h(i))
+      c(i) = particle_wave_speed(kx(i), ky(i), gn(i), h(i))
     end do
     !$omp end parallel do
   end subroutine wave_speed
@@ -32,13 +40,11 @@ contains
     real(dp), intent(in) :: u(n), v(n), kx(n), ky(n), gn(n), h(n)
     real(dp) :: c
     integer(ip) :: i
-    real(dp) :: k
 
     c = 0.0_dp
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k) reduction(max:c)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) reduction(max:c)
     do i = 1, n
-      k = max(kx(i), ky(i), 1.0_dp)
-      c = max(c, sqrt(u(i) * u(i) + v(i) * v(i)) + sqrt(max(k * gn(i) * h(i), 0.0_dp)))
+      c = max(c, sqrt(u(i) * u(i) + v(i) * v(i)) + particle_wave_speed(kx(i), ky(i), gn(i), h(i)))
     end do
     !$omp end parallel do
   end function max_signal_speed
@@ -54,7 +60,7 @@ contains
     tmin = huge(1.0_dp)
     !$omp parallel do schedule(static) if(n >= min_pointwise) private(c) reduction(min:tmin)
     do i = 1, n
-      c = sqrt(u(i) * u(i) + v(i) * v(i)) + sqrt(max(max(kx(i), ky(i), 1.0_dp) * gn(i) * h(i), 0.0_dp))
+      c = sqrt(u(i) * u(i) + v(i) * v(i)) + particle_wave_speed(kx(i), ky(i), gn(i), h(i))
       if (c > 0.0_dp) tmin = min(tmin, l(i) / c)
     end do
     !$omp end parallel do
