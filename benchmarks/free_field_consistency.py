@@ -75,10 +75,12 @@ def run_one(name: str) -> None:
     runner.run_scene(run, OUT / name, progress=False, log=lambda *a: None)
 
 
-def kernel_moments(z, zone) -> tuple[float, float]:
-    """Mean M_xx/h and M_yy/h (spiky gradient, the solver's) over the fluid particles of a
-    snapshot between zone = (a, b) m past the mouth, with the periodic images across the width."""
+def kernel_moments(z, zone, kernel: str) -> tuple[float, float]:
+    """Mean M_xx/h and M_yy/h (the solver's gradient kernel, from the core) over the fluid
+    particles of a snapshot between zone = (a, b) m past the mouth, with the periodic images
+    across the width."""
     from scipy.spatial import cKDTree
+    from dasph import engine
     fl = z["kind"] == 0
     l = float(z["hs"])
     s, y, vol, h = (z[k][fl] for k in ("s", "y", "V", "h"))
@@ -95,10 +97,11 @@ def kernel_moments(z, zone) -> tuple[float, float]:
         r = np.hypot(d[:, 0], d[:, 1])
         keep = r > 0
         js, d, r = js[keep], d[keep], r[keep]
-        dwdr = -30.0 / (math.pi * l ** 3) * (1.0 - r / l) ** 2  # spiky, 2-D
-        # grad_i W = dW/dr (x_i - x_j)/r; M_ab = sum_j V_j (x_j - x_i)_a (grad_i W)_b
-        mxx.append(np.sum(vol3[js] * d[:, 0] * dwdr * (-d[:, 0]) / r) / h[i])
-        myy.append(np.sum(vol3[js] * d[:, 1] * dwdr * (-d[:, 1]) / r) / h[i])
+        w, f, lap = np.zeros(len(r)), np.zeros(len(r)), np.zeros(len(r))
+        engine._core.kernel_values(np.ascontiguousarray(r), engine.KERNEL_CODES[kernel], 2, l, w, f, lap)
+        # grad_i W = f (x_i - x_j), f = (dW/dr)/r; M_ab = sum_j V_j (x_j - x_i)_a (grad_i W)_b
+        mxx.append(np.sum(vol3[js] * d[:, 0] * f * (-d[:, 0])) / h[i])
+        myy.append(np.sum(vol3[js] * d[:, 1] * f * (-d[:, 1])) / h[i])
     return float(np.mean(mxx)), float(np.mean(myy))
 
 
@@ -137,6 +140,8 @@ def _loads(folder: Path) -> tuple[list[float], dict]:
 
 def collect(name: str) -> dict:
     """Loads (kN/m) of each run in the folder and the confined run's particle-set state."""
+    from dasph.config import load_scene
+    kernel = load_scene(SCENE).numerics.kernel
     what, ds, dy, _ = RUNS[name]
     folder = OUT / name
     runs = {"spreading": folder, "confined": folder / "free_field", "quasi2d": folder / "free_field_2d"} \
@@ -149,8 +154,8 @@ def collect(name: str) -> dict:
     if "confined" in runs:
         z10, z12 = snapshot_at(runs["confined"], 10.0), snapshot_at(runs["confined"], 12.0)
         row["front_12s"] = front_state(z12)
-        row["moments_10s_channel"] = kernel_moments(z10, CHANNEL_ZONE)
-        row["moments_12s_front"] = kernel_moments(z12, FRONT_ZONE)
+        row["moments_10s_channel"] = kernel_moments(z10, CHANNEL_ZONE, kernel)
+        row["moments_12s_front"] = kernel_moments(z12, FRONT_ZONE, kernel)
         row["length_over_slice_10s"] = float(z10["hs"]) / dy
     return row
 
