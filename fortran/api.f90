@@ -435,25 +435,25 @@ subroutine kernel_values(nr, r, family, dims, hs, w, grad_factor, lap)
   lap = laplacian_weight(kern, r)
 end subroutine kernel_values
 
-subroutine periodic_sources(n, x, y, s_end, y_lo, y_hi, margin, cap, src, ncopy)
+subroutine periodic_sources(n, x, y, s_end, y_lo, y_hi, margin, cap, src, image, ncopy)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use periodic, only: periodic_sources_impl => periodic_sources
   implicit none
   integer(c_int), intent(in) :: n, cap
   real(c_double), intent(in) :: x(n), y(n), s_end, y_lo, y_hi, margin
-  integer(c_int), intent(inout) :: src(cap)
+  integer(c_int), intent(inout) :: src(cap), image(cap)
   integer(c_int), intent(out) :: ncopy
-  call periodic_sources_impl(n, x, y, s_end, y_lo, y_hi, margin, cap, src, ncopy)
+  call periodic_sources_impl(n, x, y, s_end, y_lo, y_hi, margin, cap, src, image, ncopy)
 end subroutine periodic_sources
 
-subroutine fill_periodic_copies(n, ncopy, src, width, x, y, vol, u, v)
+subroutine fill_periodic_copies(n, ncopy, src, image, width, x, y, vol, u, v)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use periodic, only: fill_periodic_copies_impl => fill_periodic_copies
   implicit none
-  integer(c_int), intent(in) :: n, ncopy, src(ncopy)
+  integer(c_int), intent(in) :: n, ncopy, src(ncopy), image(ncopy)
   real(c_double), intent(in) :: width
   real(c_double), intent(inout) :: x(n + ncopy), y(n + ncopy), vol(n + ncopy), u(n + ncopy), v(n + ncopy)
-  call fill_periodic_copies_impl(n, ncopy, src, width, x, y, vol, u, v)
+  call fill_periodic_copies_impl(n, ncopy, src, image, width, x, y, vol, u, v)
 end subroutine fill_periodic_copies
 
 subroutine periodic_wrap(n, x, x_start, y, s_end, y_lo, y_hi, nwrapped)

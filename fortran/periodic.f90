@@ -1,7 +1,7 @@
 !> Periodic channel sides (PHYSICS.md s. 8): inside the channel (s < s_end) the
 !> side walls y = y_lo and y = y_hi are joined.  Particles within `margin` of a side
-!> are copied, shifted by the width w = y_hi - y_lo, beyond the other side for the
-!> kernel sums; particles that cross a side are moved to the other side.  Past the
+!> are copied, shifted by the width w = y_hi - y_lo (or a multiple of it, for a margin
+!> wider than the channel), beyond the other side for the kernel sums; particles that cross a side are moved to the other side.  Past the
 !> mouth (s >= s_end) the flow is free.
 module periodic
   use dasph_kinds, only: dp, ip
@@ -12,33 +12,50 @@ module periodic
 
 contains
 
-  !> Indices of the particles 1..n to copy: +i for a copy shifted by +w (i lies
-  !> near y_lo), -i for a copy shifted by -w (i lies near y_hi).  ncopy returns
-  !> the number needed, which may exceed cap (then only cap are written).
-  subroutine periodic_sources(n, x, y, s_end, y_lo, y_hi, margin, cap, src, ncopy)
+  !> Indices of the particles 1..n to copy: +i for a copy shifted by +k w (i lies
+  !> near y_lo), -i for a copy shifted by -k w (i lies near y_hi), k = image(.) >= 1.
+  !> A support wider than the channel (a per-particle length in a thin layer) reaches
+  !> images beyond the first: image k is made for the particles within margin - (k-1) w
+  !> of a side.  The first images come first, in particle order, so a margin below w
+  !> gives the copies of one image each.  ncopy returns the number needed, which may
+  !> exceed cap (then only cap are written).
+  subroutine periodic_sources(n, x, y, s_end, y_lo, y_hi, margin, cap, src, image, ncopy)
     integer(ip), intent(in) :: n, cap
     real(dp), intent(in) :: x(n), y(n), s_end, y_lo, y_hi, margin
-    integer(ip), intent(inout) :: src(cap)
+    integer(ip), intent(inout) :: src(cap), image(cap)
     integer(ip), intent(out) :: ncopy
-    integer(ip) :: i
+    integer(ip) :: i, k
+    real(dp) :: reach
 
     ncopy = 0
-    do i = 1, n
-      if (x(i) >= s_end) cycle
-      if (y(i) < y_lo + margin) then
-        ncopy = ncopy + 1
-        if (ncopy <= cap) src(ncopy) = i
-      end if
-      if (y(i) > y_hi - margin) then
-        ncopy = ncopy + 1
-        if (ncopy <= cap) src(ncopy) = -i
-      end if
+    k = 0
+    reach = margin
+    do while (reach > 0.0_dp)
+      k = k + 1
+      do i = 1, n
+        if (x(i) >= s_end) cycle
+        if (y(i) < y_lo + reach) call add(i)
+        if (y(i) > y_hi - reach) call add(-i)
+      end do
+      reach = reach - (y_hi - y_lo)
     end do
+
+  contains
+
+    subroutine add(j)
+      integer(ip), intent(in) :: j
+      ncopy = ncopy + 1
+      if (ncopy <= cap) then
+        src(ncopy) = j
+        image(ncopy) = k
+      end if
+    end subroutine add
+
   end subroutine periodic_sources
 
   !> Writes the copies into positions n+1 .. n+ncopy of the particle arrays.
-  subroutine fill_periodic_copies(n, ncopy, src, width, x, y, vol, u, v)
-    integer(ip), intent(in) :: n, ncopy, src(ncopy)
+  subroutine fill_periodic_copies(n, ncopy, src, image, width, x, y, vol, u, v)
+    integer(ip), intent(in) :: n, ncopy, src(ncopy), image(ncopy)
     real(dp), intent(in) :: width
     real(dp), intent(inout) :: x(n + ncopy), y(n + ncopy), vol(n + ncopy), u(n + ncopy), v(n + ncopy)
     integer(ip) :: k, i
@@ -47,7 +64,7 @@ contains
     do k = 1, ncopy
       i = abs(src(k))
       x(n + k) = x(i)
-      y(n + k) = y(i) + sign(width, real(src(k), dp))
+      y(n + k) = y(i) + sign(image(k) * width, real(src(k), dp))
       vol(n + k) = vol(i)
       u(n + k) = u(i)
       v(n + k) = v(i)

@@ -14,7 +14,8 @@ from dasph.terms import BasinEdge, Curvature, GhostWalls, PeriodicSides
 
 
 def channel_scene(dims=2, slope=0.0, rheology="frictionless", periodic=True, channel_end=NO_MOUTH, width=1.0,
-                  length=4.0, depth=0.5, spacing=0.05, B=4.0, walls=False, gate=False, handover=False, **material):
+                  length=4.0, depth=0.5, spacing=0.05, B=4.0, walls=False, gate=False, handover=False,
+                  smoothing=None, **material):
     raw = {
         "scene": {"dims": dims, "t_end": 5.0, "handover": handover},
         "material": {"rheology": rheology, **material},
@@ -24,7 +25,7 @@ def channel_scene(dims=2, slope=0.0, rheology="frictionless", periodic=True, cha
                     "depth": depth, "spacing": spacing},
         "boundaries": {"periodic_sides": periodic, "back_wall": walls, "gate": gate,
                        "settle_time": 1.0 if gate else 0.0},
-        "numerics": {"B": B, "B_channel": 10.0},
+        "numerics": {"B": B, "B_channel": 10.0, **({"smoothing": smoothing} if smoothing else {})},
     }
     return build_scene(raw)
 
@@ -34,7 +35,7 @@ def poly6_2d(r, l):
 
 
 def test_2d_depth_with_periodic_copies_and_ghosts_equals_brute_force():
-    sc = channel_scene(walls=True, gate=True, width=0.6, length=1.0, spacing=0.05)
+    sc = channel_scene(walls=True, gate=True, width=0.6, length=1.0, spacing=0.05, smoothing="global")
     sim = Simulation(sc)
     p = sim.p
     rng = np.random.default_rng(3)
@@ -59,6 +60,34 @@ def test_2d_depth_with_periodic_copies_and_ghosts_equals_brute_force():
         f = np.where((r > 0) & (r < l), -30 / (math.pi * l**3) * (1 - r / l) ** 2 / r, 0.0)
     np.testing.assert_allclose(grad.dhdx, (V * f * dx).sum(1), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(grad.dhdy, (V * f * dy).sum(1), rtol=1e-9, atol=1e-12)
+
+
+def test_per_particle_supports_wider_than_the_channel_see_every_periodic_image():
+    """A stretched stretch of a periodic layer: its per-particle lengths grow past the channel's
+    width, so their supports reach the second and third images across the seams.  The depths
+    equal a brute-force sum over images -3 w .. +3 w, each with the particle's own kernel."""
+    w = 0.3
+    sc = channel_scene(width=w, length=1.2, spacing=0.018, B=8.0, smoothing="particle")
+    sim = Simulation(sc)
+    p = sim.p
+    nf = p.n_fluid
+    rng = np.random.default_rng(5)
+    x = p.x[:nf]
+    p.x[:nf] = np.where(x > 0.0, 14.0 * x, x) + rng.uniform(-0.004, 0.004, nf)  # a thin layer at s > 0
+    p.y[:nf] += rng.uniform(-0.004, 0.004, nf)
+    for _ in range(3):  # the lengths follow the stretched layer (each call starts from the last)
+        sim.neighbours_and_depth()
+    l = p.l[:nf]
+    assert l.max() > 1.5 * w  # supports (poly6: l) beyond the first image
+    assert np.all(sim.length_status[:nf] > 0)  # every length converged, none capped
+    k = np.arange(-3, 4)
+    X = np.tile(p.x[:nf], len(k))
+    Y = (p.y[:nf][None, :] + w * k[:, None]).ravel()
+    V = np.tile(p.vol[:nf], len(k))
+    r = np.hypot(p.x[:nf, None] - X[None, :], p.y[:nf, None] - Y[None, :])
+    np.testing.assert_allclose(p.h[:nf], (V * poly6_2d(r, l[:, None])).sum(1), rtol=1e-11)
+    # and each length is consistent with its own depth sum: l = B sqrt(V / h)
+    np.testing.assert_allclose(l, sc.numerics.B * np.sqrt(p.vol[:nf] / p.h[:nf]), rtol=1e-9)
 
 
 def test_reservoir_behind_closed_gate_on_slope_settles_and_stays():
@@ -137,9 +166,11 @@ def test_handover_happens_when_the_front_reaches_the_channel_end():
     assert sim.front() >= 1.5 - 0.2  # the front had just reached the end when the flow was extruded
 
 
-def test_periodic_3d_run_reproduces_the_quasi_2d_run():
-    """A dam break kept periodic all the way: the 2-D front equals the 1-D front within one l."""
-    kw = dict(length=4.0, depth=0.5, width=0.5, spacing=0.025, B=8.0)
+@pytest.mark.parametrize("smoothing", ["global", "particle"])
+def test_periodic_3d_run_reproduces_the_quasi_2d_run(smoothing):
+    """A dam break kept periodic all the way: the 2-D front equals the 1-D front within one l,
+    with either smoothing length (the same choice in both runs)."""
+    kw = dict(length=4.0, depth=0.5, width=0.5, spacing=0.025, B=8.0, smoothing=smoothing)
     one = Simulation(channel_scene(dims=1, periodic=False, **kw))
     two = Simulation(channel_scene(dims=2, periodic=True, **kw))
     assert one.kernel.hs == pytest.approx(two.kernel.hs, rel=0.02)  # the same l at the start

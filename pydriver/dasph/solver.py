@@ -205,6 +205,15 @@ class Simulation:
             return self.kernel.support
         return self.kernel.support_factor * float(self.p.l[: self.p.n_fluid].max())
 
+    # periodic copies reach this much beyond the largest support, so that the lengths' Newton
+    # step (which starts from the last step's lengths and moves them far less) stays inside
+    COPY_HEADROOM = 1.03
+
+    def copy_margin(self) -> float:
+        """How far from a periodic side particles are copied (m): the largest support, with
+        headroom for per-particle lengths (checked after their iteration, _adaptive_sums)."""
+        return self.max_support() * (self.COPY_HEADROOM if self.adaptive else 1.0)
+
     def min_length(self) -> float:
         """The smallest smoothing length of the fluid (m)."""
         return float(self.p.l[: self.p.n_fluid].min()) if self.adaptive else self.kernel.hs
@@ -277,11 +286,19 @@ class Simulation:
         from its last l, the copies' l from their sources, the lists by the larger support,
         then the depth gradient (grad-h corrected) and the velocity and viscous sums."""
         p, nf = self.p, self.p.n_fluid
-        x, y, vol = self.all_particles("x"), self.all_particles("y"), self.all_particles("vol")
-        l = self.all_particles("l")
-        self.nb.bin(x, y, self.kernel.support)
-        engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
-                                self.L_CAP * self.kernel.hs)
+        margin = self.copy_margin()  # the periodic copies' reach (make_copies)
+        while True:
+            x, y, vol = self.all_particles("x"), self.all_particles("y"), self.all_particles("vol")
+            l = self.all_particles("l")
+            self.nb.bin(x, y, self.kernel.support)
+            engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
+                                    self.L_CAP * self.kernel.hs)
+            if not self._hooks["copies"] or self.max_support() <= margin:
+                break
+            # a support grew past the copies: copy again with the new lengths, and iterate again
+            # (more neighbours only shorten the lengths, so once is enough)
+            self.make_copies()
+            margin = self.copy_margin()
         self.copy_lengths()
         self.nb.build_adaptive(nf, self.kernel.support_factor * l)
         self.depth_length = self.kernel.hs

@@ -515,30 +515,33 @@ class PeriodicSides(Term):
         t = sc.topography
         self.s_end = periodic_end(sc)
         self.y_lo, self.y_hi = -0.5 * t.channel_width, 0.5 * t.channel_width
-        self.src = np.zeros(1, np.int32)
+        self.src = np.zeros(1, np.int32)    # copies' sources (+i: shifted by +k w, -i: by -k w) ...
+        self.image = np.zeros(1, np.int32)  # ... and their k (>1 where a support is wider than the channel)
         self.wrapped = 0
 
     def copy_capacity(self, sim):
-        # a band one support wide on each side, with room to spare
+        # a band one support wide on each side (and further images for a support wider than
+        # the channel), with room to spare
         p = sim.p
-        return int(2 * p.n * min(1.0, 2 * sim.max_support() / (self.y_hi - self.y_lo))) + 64
+        return int(4 * p.n * sim.copy_margin() / (self.y_hi - self.y_lo)) + 64
 
     def make_copies(self, sim) -> int:
         p = sim.p
-        margin = sim.max_support()
+        margin = sim.copy_margin()
         while True:
             ncopy = engine._core.periodic_sources(p.x, p.y, self.s_end, self.y_lo, self.y_hi, margin,
-                                                  self.src, n=p.n, cap=len(self.src))
+                                                  self.src, self.image, n=p.n, cap=len(self.src))
             if ncopy <= len(self.src):
                 break
             self.src = np.zeros(int(1.5 * ncopy) + 16, np.int32)
+            self.image = np.zeros_like(self.src)
         sim.grow_copies(ncopy)
         n = p.n
         ext = sim.ext
         m = n + ncopy
         if ncopy:
-            engine._core.fill_periodic_copies(n, self.src[:ncopy], self.y_hi - self.y_lo, ext["x"][:m],
-                                              ext["y"][:m], ext["vol"][:m], ext["u"][:m], ext["v"][:m])
+            engine._core.fill_periodic_copies(n, self.src[:ncopy], self.image[:ncopy], self.y_hi - self.y_lo,
+                                              ext["x"][:m], ext["y"][:m], ext["vol"][:m], ext["u"][:m], ext["v"][:m])
         return ncopy
 
     def after_move(self, sim):
