@@ -23,10 +23,11 @@ SPACING = 0.1     # m, lattice spacing (the cost does not depend on it)
 
 
 def plane_scene(dims: int, n: int, B: float | None = None, *, aspect: float = 1.0, material=None,
-                topography=None, boundaries=None, release=None):
+                topography=None, boundaries=None, release=None, smoothing: str = "global"):
     """Uniform box release of about n particles on a 10 deg frictionless plane.
 
-    2-D boxes are `aspect` times longer (along s) than wide."""
+    2-D boxes are `aspect` times longer (along s) than wide.  The global smoothing length by
+    default, in 2-D too: the engine's step against the NumPy baseline of the same step."""
     from dasph.config import build_scene
     B = (10.0 if dims == 1 else 4.0) if B is None else B
     if dims == 1:
@@ -47,7 +48,7 @@ def plane_scene(dims: int, n: int, B: float | None = None, *, aspect: float = 1.
         "topography": topo,
         "release": rel,
         "boundaries": boundaries or {},
-        "numerics": {"B": B},
+        "numerics": {"B": B, "smoothing": smoothing},
     })
 
 

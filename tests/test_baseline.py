@@ -92,7 +92,7 @@ def plane(dims, n, B, integrator="leapfrog"):
         "material": {"rheology": "frictionless"},
         "topography": {"seg_length": [400.0], "seg_slope": [10.0], "s_start": -200.0},
         "release": rel,
-        "numerics": {"B": B, "integrator": integrator},
+        "numerics": {"B": B, "integrator": integrator, "smoothing": "global"},  # the baseline's one length
     })
 
 

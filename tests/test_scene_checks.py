@@ -192,3 +192,32 @@ def test_quiet_prints_no_header(tmp_path, capsys):
     assert run(tmp_path / "q") == 0
     out = capsys.readouterr().out
     assert "active terms" not in out and "particles (" not in out and "dasph: finished" in out, out
+
+
+def test_the_smoothing_default_is_per_particle_in_2d_and_resolved_nml_records_it(tmp_path):
+    """&numerics smoothing left out: one length per particle in 2-D, the paper's global length
+    in 1-D and with eq. 39's central update (with which per-particle lengths gain energy: asked
+    for together, a warning); the run's resolved.nml states the choice, so re-running it (or a
+    later default) gives the same run."""
+    from dasph.config import build_scene, load_scene, write_namelist
+    from dasph.solver import Simulation
+
+    def scene(dims, **numerics):
+        rel = {"s_min": -1.0, "s_max": 0.0, "depth": 0.2, "spacing": 0.05}
+        if dims == 2:
+            rel.update({"y_min": -0.5, "y_max": 0.5})
+        return build_scene({"scene": {"dims": dims, "t_end": 0.1}, "material": {"rheology": "frictionless"},
+                            "topography": {"seg_length": [20.0], "seg_slope": [0.0], "s_start": -10.0},
+                            "release": rel, "numerics": {"B": 4.0 if dims == 2 else 10.0, **numerics}},
+                           tmp_path / f"s{dims}.nml")
+
+    two = scene(2)
+    assert two.numerics.smoothing == "particle" and Simulation(two).adaptive
+    assert scene(1).numerics.smoothing == "global" and not Simulation(scene(1)).adaptive
+    assert scene(2, integrator="central").numerics.smoothing == "global"
+    assert scene(2, smoothing="global").numerics.smoothing == "global"
+    with pytest.warns(UserWarning, match="central update .* gains energy"):
+        scene(2, integrator="central", smoothing="particle")
+    write_namelist(two, tmp_path / "resolved.nml")
+    assert re.search(r"smoothing = 'particle'", (tmp_path / "resolved.nml").read_text())
+    assert load_scene(tmp_path / "resolved.nml").numerics == two.numerics

@@ -147,7 +147,7 @@ def test_the_steps_one_sweep_feeds_the_terms_their_sums(rng, rheology):
                       "topography": {"seg_length": [100.0], "seg_slope": [5.0], "s_start": -50.0},
                       "release": {"s_min": -2.0, "s_max": 0.0, "y_min": -1.0, "y_max": 1.0, "depth": 0.5,
                                   "n_particles": 900},
-                      "numerics": {"B": 4.0}})
+                      "numerics": {"B": 4.0, "smoothing": "global"}})  # the one sweep of the global length
     sim = Simulation(sc)
     p = sim.p
     nf = p.n_fluid

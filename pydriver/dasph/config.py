@@ -187,10 +187,12 @@ SCHEMA: dict[str, list[Key]] = {
            "'central' U' = U + dt a, x += dt (U + U')/2 (eq. 39, the prescribed form; adds energy to undamped "
            "oscillations) | 'symplectic' x += dt U' (first order; see docs/physics.md)",
            choices=("leapfrog", "central", "symplectic")),
-        _k("smoothing", "str", "global", "-",
+        _k("smoothing", "str", NONE, "-",
            "smoothing length: 'global' one l = B mean(V/h) (1-D) or B sqrt(mean(V/h)) (2-D) for the whole flow (the "
            "paper) | 'particle' one per particle, l_i = B V_i/h_i or B sqrt(V_i/h_i) with h_i its own depth sum "
-           "(Newton to 1e-10; see docs/physics.md)", choices=("global", "particle")),
+           "(Newton to 1e-10; see docs/physics.md). Default: 'particle' for dims = 2 (the smaller error on every "
+           "2-D test case, at several times the cost per step), 'global' for dims = 1 and with integrator = "
+           "'central'; resolved.nml records the choice", choices=("global", "particle")),
         _k("kernel", "str", "poly6", "-", "'poly6' (with spiky gradient, viscosity Laplacian) | 'gaussian'",
            choices=("poly6", "gaussian")),
         _k("threads", "int", 0, "-", "OpenMP threads; 0 = OMP_NUM_THREADS if set, else all available cores", minimum=0),
@@ -595,6 +597,22 @@ def min_B(kernel: str, dims: int) -> float:
     return (_W0[kernel, dims] / SELF_SHARE_MAX) ** (1.0 / dims)
 
 
+def default_smoothing(dims: int, integrator: str) -> str:
+    """&numerics smoothing when a scene does not say: one length per particle in 2-D, where it
+    lowers the error of every test case (docs/accuracy_cost.md, "Smoothing length"); in 1-D the
+    paper's global length, since the 1-D scenes are the paper's dam-break reproductions (Ritter,
+    Mangeney), where its method is what is tested.  Eq. 39's central update keeps the paper's
+    length too: with per-particle lengths it gains energy (CENTRAL_WITH_PARTICLE)."""
+    return "particle" if dims == 2 and integrator != "central" else "global"
+
+
+CENTRAL_WITH_PARTICLE = ("the central update (eq. 39) with per-particle lengths gains energy: Ritter at 4000 "
+                         "particles E = 0.020 against 0.0018 with the leapfrog (its steps shrinking as the "
+                         "particles gain energy), a frictionless 2-D thin front gains 2.2 % of its energy "
+                         "scale in 3 s (the stress suite allows 0.5 %); use integrator = 'leapfrog' "
+                         "(docs/accuracy_cost.md)")
+
+
 def _check_B(p, key, B, kernel, dims, used_for):
     b_min = min_B(kernel, dims)
     if B < b_min - 1e-12:
@@ -692,6 +710,11 @@ def validate(sc: Scene) -> Scene:
             _check_B(p, "B_channel", nm.B_channel, nm.kernel, 1, "the quasi-2-D channel phase of the hand-over")
         elif sc.monitor.free_field:
             _check_B(p, "B", nm.B, nm.kernel, 1, "also used by the quasi-2-D free-field run")
+    if nm.smoothing is None:
+        sc = _replace(sc, "numerics", smoothing=default_smoothing(dims, nm.integrator))
+        nm = sc.numerics
+    elif nm.smoothing == "particle" and nm.integrator == "central":
+        warnings.warn(f"{p}: &numerics smoothing: {CENTRAL_WITH_PARTICLE}", stacklevel=2)
     alpha = artificial_viscosity(sc)
     if alpha > AV_ALPHA_HIGH:
         warnings.warn(f"{p}: &numerics artificial_viscosity: {alpha:g} is above "
