@@ -147,7 +147,8 @@ def test_check_prints_the_geometry_it_built(tmp_path, capsys):
     assert "channel mouth: s = 26.745 m, on segment 2 (5 deg); channel 3 m wide" in out, out
     assert "release volume: 15 m^3" in out, out
     assert f"particles: {20 * 12} fluid particles" in out, out
-    l0 = float(re.search(r"smoothing length: l0 = ([0-9.]+) m \(B = 4 spacings\)", out).group(1))
+    l0 = float(re.search(r"smoothing length: l0 = ([0-9.]+) m \(B = 4 spacings; &numerics smoothing = "
+                         r"'particle': one per particle", out).group(1))  # the 2-D default, named
     assert l0 == pytest.approx(4 * 0.25, rel=0.03)  # B spacings (the edges' smaller depths add a little)
     assert "warning" not in err, err
     # the mouth put at the joint falls in the middle of the arc: a warning says so
@@ -194,7 +195,7 @@ def test_quiet_prints_no_header(tmp_path, capsys):
     assert "active terms" not in out and "particles (" not in out and "dasph: finished" in out, out
 
 
-def test_the_smoothing_default_is_per_particle_in_2d_and_resolved_nml_records_it(tmp_path):
+def test_the_smoothing_default_is_per_particle_in_2d_and_resolved_nml_records_it(tmp_path, capsys):
     """&numerics smoothing left out: one length per particle in 2-D, the paper's global length
     in 1-D and with eq. 39's central update (with which per-particle lengths gain energy: asked
     for together, a warning); the run's resolved.nml states the choice, so re-running it (or a
@@ -221,3 +222,7 @@ def test_the_smoothing_default_is_per_particle_in_2d_and_resolved_nml_records_it
     write_namelist(two, tmp_path / "resolved.nml")
     assert re.search(r"smoothing = 'particle'", (tmp_path / "resolved.nml").read_text())
     assert load_scene(tmp_path / "resolved.nml").numerics == two.numerics
+    # a run says which length it used
+    assert main(["run", str(tmp_path / "resolved.nml"), "--out", str(tmp_path / "run"), "--no-plots",
+                 "--quiet", "--set", "numerics.threads=1"]) == 0
+    assert re.search(r"finished in .* steps, smoothing length one per particle;", capsys.readouterr().out)

@@ -103,7 +103,10 @@ def describe(sim, released_volume: float) -> list[str]:
         ny = len(cross_lattice(sc)[0])
         counts += f"; quasi-2-D channel phase, {nf * ny} particles after the hand-over at the mouth ({ny} across)"
     lines.append(f"particles: {counts}; spacing {r.spacing:g} m")
-    lines.append(f"smoothing length: l0 = {sim.kernel.hs:.4g} m (B = {sim.B:g} spacings)")
+    which = ("one per particle, l_i = B (V_i/h_i)^(1/D); l0 is their reference"
+             if sc.numerics.smoothing == "particle" else "one for the whole flow")
+    lines.append(f"smoothing length: l0 = {sim.kernel.hs:.4g} m (B = {sim.B:g} spacings; "
+                 f"&numerics smoothing = '{sc.numerics.smoothing}': {which})")
     confined = sc.scene.dims == 2 and sim.dims == 2 and b.periodic_sides
     msg = smoothing_warning(sim.kernel.hs, s_hi - s_lo, t.channel_width if confined else None)
     if msg:

@@ -707,7 +707,9 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
         summary["observations"] = table
         summary["observations_source"] = sc.observations.source
     write_json(out / "summary.json", summary)
-    log(f"dasph: {status} in {wall:.2f} s, {sim.steps} steps; volume change {(v1 - v0) / v0:.2e}")
+    which = "one per particle" if sc.numerics.smoothing == "particle" else "global"
+    log(f"dasph: {status} in {wall:.2f} s, {sim.steps} steps, smoothing length {which}; "
+        f"volume change {(v1 - v0) / v0:.2e}")
     for line in report_lines(summary.get("barrier_design", [])):
         log(f"dasph:   {line}")
     if "peak_fields" in summary:
