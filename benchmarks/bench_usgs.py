@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import math
 import os
 import subprocess
@@ -34,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_common import ROOT, LoadMonitor, markdown_table, say, write_record
+from bench_common import RESULTS, ROOT, LoadMonitor, markdown_table, say, write_record
 
 PAPER_SPACING, PAPER_SPACING_Y = 0.003133, 0.1538  # make run-full: the paper's particle counts
 OTHER_CORE = "other compiled calls"
@@ -165,6 +166,12 @@ def main(argv=None):
                 say(f"parametric study, jobs {rec['study'][-1]['jobs']}: {rec['study'][-1]['wall_s']:.1f} s")
     rec["load"] = load.result
     rec["loadavg"] = os.getloadavg()
+    if args.study_only:  # keep the whole runs of the last record beside this study
+        last = RESULTS / "usgs.json"
+        if last.is_file():
+            old = json.loads(last.read_text())
+            rec = {**rec, "scale": old.get("scale", rec["scale"]), "runs": old.get("runs", []),
+                   "runs_date": old.get("runs_date", old.get("date"))}
     write_record("usgs", rec)
     say(report(rec))
     return 0
