@@ -20,8 +20,9 @@ import time
 
 from bench_common import best_of, markdown_table, plane_scene, say, steps_for, write_record
 
-PHASES = {"particle_lengths": "lengths (Newton on each depth sum)", "build_adaptive": "owned-pair lists",
-          "adaptive_pair_sums": "pair sums"}
+PHASES = {"skin_ready": "skin: reach of the lists", "particle_lengths": "lengths (Newton on each depth sum)",
+          "build_adaptive": "owned-pair lists", "adaptive_pair_sums": "pair sums"}
+ON_NEIGHBOURS = ("skin_ready", "build_adaptive")  # methods of engine.Neighbours, the rest functions of engine
 
 
 def _scene(n: int, smoothing: str):
@@ -45,7 +46,7 @@ def measure(n: int, repeats: int = 3) -> dict:
         sim.step()
         number = steps_for(time.perf_counter() - t0)
         if smoothing == "particle":  # time the phases of the timed blocks
-            originals = {k: getattr(engine.Neighbours if k == "build_adaptive" else engine, k) for k in PHASES}
+            originals = {k: getattr(engine.Neighbours if k in ON_NEIGHBOURS else engine, k) for k in PHASES}
             for k, fn in originals.items():
                 @functools.wraps(fn)
                 def timed(*a, _fn=fn, _k=k, **kw):
@@ -53,13 +54,13 @@ def measure(n: int, repeats: int = 3) -> dict:
                     out = _fn(*a, **kw)
                     spent[_k] += time.perf_counter() - t
                     return out
-                setattr(engine.Neighbours if k == "build_adaptive" else engine, k, timed)
+                setattr(engine.Neighbours if k in ON_NEIGHBOURS else engine, k, timed)
         try:
             best, _ = best_of(sim.step, repeats, number)
         finally:
             if smoothing == "particle":
                 for k, fn in originals.items():
-                    setattr(engine.Neighbours if k == "build_adaptive" else engine, k, fn)
+                    setattr(engine.Neighbours if k in ON_NEIGHBOURS else engine, k, fn)
         row[f"{smoothing}_ms"] = 1e3 * best
         if smoothing == "particle":
             row.update({f"{k}_ms": 1e3 * v / (repeats * number) for k, v in spent.items()})

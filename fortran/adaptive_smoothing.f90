@@ -45,7 +45,8 @@ module adaptive_smoothing
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
-            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, scaled_weight
+            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, &
+            sort_candidates, candidate_reach, owned_from_candidates
 
   real(dp), parameter :: pi = acos(-1.0_dp)
   ! search radius of a length's gather over the length tried (1.25 -> 1.03: the Newton step
@@ -53,6 +54,8 @@ module adaptive_smoothing
   real(dp), parameter :: search_margin = 1.03_dp
   ! the terms of antisymmetric_pair_sums
   integer, parameter :: PAIR_EARTH_PRESSURE = 1, PAIR_ARTIFICIAL_VISCOSITY = 2
+  ! how particle_lengths gathers: cells in cell order, cells in index order, candidate lists
+  integer, parameter, public :: GATHER_CELLS = 0, GATHER_INDEX = 1, GATHER_LISTS = 2
 
   !> Dimensionless constants of a kernel family: W(r, l) = cw / l^D w(q), and so on.
   type :: shape_t
@@ -88,27 +91,33 @@ contains
     end if
   end function make_shape
 
-  !> s(q) = l^D W(r, l) and ds/dq at q = r/l.
-  pure subroutine scaled_weight(sh, q, s, ds)
+  !> s(q) = l^D W(r, l) and ds/dq at q = r/l of the Gaussian.
+  pure subroutine gaussian_scaled_weight(sh, q, s, ds)
     type(shape_t), intent(in) :: sh
     real(dp), intent(in) :: q
     real(dp), intent(out) :: s, ds
-    real(dp) :: t, e
+    real(dp) :: e
 
-    if (sh%family == KERNEL_GAUSSIAN) then
-      if (q < 1.5_dp) then
-        e = sh%cw * 2.0_dp**sh%dims * exp(-4.0_dp * q * q)
-        s = e
-        ds = -8.0_dp * q * e
-      else
-        s = 0.0_dp; ds = 0.0_dp
-      end if
+    if (q < 1.5_dp) then
+      e = sh%cw * 2.0_dp**sh%dims * exp(-4.0_dp * q * q)
+      s = e
+      ds = -8.0_dp * q * e
     else
-      t = max(1.0_dp - q * q, 0.0_dp)
-      s = sh%cw * t**3
-      ds = -6.0_dp * sh%cw * q * t * t
+      s = 0.0_dp; ds = 0.0_dp
     end if
-  end subroutine scaled_weight
+  end subroutine gaussian_scaled_weight
+
+  !> s(q) and ds/dq of the poly6 kernel (cw its constant): small enough to be inlined into
+  !> the Newton iteration's loop, where the call per neighbour cost a third of the time.
+  pure subroutine poly6_scaled_weight(cw, q, s, ds)
+    real(dp), intent(in) :: cw, q
+    real(dp), intent(out) :: s, ds
+    real(dp) :: t
+
+    t = max(1.0_dp - q * q, 0.0_dp)
+    s = cw * t**3
+    ds = -6.0_dp * cw * q * t * t
+  end subroutine poly6_scaled_weight
 
   !> W(r, l) with il = 1/l.
   pure elemental function weight(sh, r, il) result(w)
@@ -125,10 +134,11 @@ contains
     end if
   end function weight
 
-  !> (dW/dr)/r of the gradient kernel (spiky; the Gaussian's own), with il = 1/l.
-  pure elemental function gradient(sh, r, il) result(f)
+  !> (dW/dr)/r of the gradient kernel (spiky; the Gaussian's own), with il = 1/l and the
+  !> spiky's factor fg = cg il^(D+1) (kernel_factors; the Gaussian does not read it).
+  pure elemental function gradient(sh, r, il, fg) result(f)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: r, il
+    real(dp), intent(in) :: r, il, fg
     real(dp) :: f, q, ia
 
     if (sh%family == KERNEL_GAUSSIAN) then
@@ -137,14 +147,15 @@ contains
                 r * il < 1.5_dp .and. r > 0.0_dp)
     else
       q = min(r * il, 1.0_dp)
-      f = merge(sh%cg * il**(sh%dims + 1) * (1.0_dp - q)**2 / max(r, tiny(1.0_dp)), 0.0_dp, r > 0.0_dp)
+      f = merge(fg * (1.0_dp - q)**2 / max(r, tiny(1.0_dp)), 0.0_dp, r > 0.0_dp)
     end if
   end function gradient
 
-  !> Laplacian of the viscous kernel, with il = 1/l.
-  pure elemental function laplacian(sh, r, il) result(w)
+  !> Laplacian of the viscous kernel, with il = 1/l and fl = cl il^(D+2) (kernel_factors; the
+  !> Gaussian does not read it).
+  pure elemental function laplacian(sh, r, il, fl) result(w)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: r, il
+    real(dp), intent(in) :: r, il, fl
     real(dp) :: w, ia, r2a
 
     if (sh%family == KERNEL_GAUSSIAN) then
@@ -153,9 +164,28 @@ contains
       w = merge(sh%cw * ia**sh%dims * exp(-r2a) * ia * ia * (4.0_dp * r2a - 2.0_dp * sh%dims), 0.0_dp, &
                 r * il < 1.5_dp)
     else
-      w = sh%cl * il**(sh%dims + 2) * (1.0_dp - min(r * il, 1.0_dp))
+      w = fl * (1.0_dp - min(r * il, 1.0_dp))
     end if
   end function laplacian
+
+  !> Per particle 1/l and the factors of gradient and laplacian that depend on l alone, once
+  !> per call instead of once per pair (the integer powers were a library call per pair);
+  !> the same operations as before, so the sums are unchanged to the bit.
+  subroutine kernel_factors(sh, n, l, il, fg, fl)
+    type(shape_t), intent(in) :: sh
+    integer(ip), intent(in) :: n
+    real(dp), intent(in) :: l(n)
+    real(dp), intent(out) :: il(n), fg(n), fl(n)
+    integer(ip) :: i
+
+    !$omp parallel do schedule(static) if(n >= min_pointwise)
+    do i = 1, n
+      il(i) = 1.0_dp / l(i)
+      fg(i) = sh%cg * il(i)**(sh%dims + 1)
+      fl(i) = sh%cl * il(i)**(sh%dims + 2)
+    end do
+    !$omp end parallel do
+  end subroutine kernel_factors
 
   !> Cell (ix, iy) of particle i and the first, last cell column within reach.
   pure subroutine cell_xy(c, ncx, ix, iy)
@@ -167,22 +197,31 @@ contains
 
   !> Lengths, depths and Omega of the targets 1..nt (see the module's comment).  l holds a
   !> guess on entry (last step's length); status(i) = iterations taken, -1 if l_cap was
-  !> reached, -2 if max_iter passed without convergence.
+  !> reached, -2 if max_iter passed without convergence.  Each gather takes its neighbours
+  !> in cell order (mode GATHER_CELLS), or in index order (GATHER_INDEX: the order of the
+  !> skin's lists), or (GATHER_LISTS) from the particle's candidate list where the radius is
+  !> within its reach (candidate_reach), else from the cells in index order: the same
+  !> neighbours in the same order either way, so the same lengths to the bit.
   subroutine particle_lengths(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, &
-                              sh, B, l_cap, tol, max_iter, l, h, omega, status)
+                              sh, B, l_cap, tol, max_iter, mode, x, y, cstart, ccount, cand, reach, &
+                              l, h, omega, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, max_iter
     real(dp), intent(in) :: xs(n), ys(n), cs, vol(n), B, l_cap, tol
     integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
     type(shape_t), intent(in) :: sh
+    integer, intent(in) :: mode
+    real(dp), intent(in) :: x(*), y(*), reach(*)
+    integer(ip), intent(in) :: cstart(*), ccount(*), cand(*)
     real(dp), intent(inout) :: l(n)
     real(dp), intent(out) :: h(nt), omega(nt)
     integer(ip), intent(out) :: status(nt)
     real(dp), allocatable :: r2(:), vb(:)
+    integer(ip), allocatable :: ib(:)
     integer(ip) :: i, m, it, st
     real(dp) :: target, li, ls, lo, hi, g, dg, ln, f
 
-    !$omp parallel if(nt >= min_pair_targets) private(r2, vb, i, m, it, st, target, li, ls, lo, hi, g, dg, ln, f)
-    allocate(r2(256), vb(256))
+    !$omp parallel if(nt >= min_pair_targets) private(r2, vb, ib, i, m, it, st, target, li, ls, lo, hi, g, dg, ln, f)
+    allocate(r2(256), vb(256), ib(256))
     !$omp do schedule(dynamic, 64)
     do i = 1, nt
       target = B**sh%dims * vol(i)
@@ -191,7 +230,7 @@ contains
       ! well under the margin (the step moves neighbours by at most C_cfl l), and a longer
       ! root re-gathers below; a wider margin only adds candidates of zero weight
       ls = min(search_margin * li, l_cap)
-      call gather(i, ls, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, sh%supf, r2, vb, m)
+      call neighbours_within(i, ls, r2, vb, ib, m)
       lo = 0.0_dp
       hi = -1.0_dp
       st = -2
@@ -218,7 +257,7 @@ contains
         ln = min(ln, l_cap)
         if (ln > ls) then  ! the search must reach the new support
           ls = min(max(search_margin * ln, 1.5_dp * ls), l_cap)
-          call gather(i, ls, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, sh%supf, r2, vb, m)
+          call neighbours_within(i, ls, r2, vb, ib, m)
         end if
         li = ln
       end do
@@ -229,8 +268,30 @@ contains
       status(i) = st
     end do
     !$omp end do
-    deallocate(r2, vb)
+    deallocate(r2, vb, ib)
     !$omp end parallel
+
+  contains
+
+    !> r2, vb, m of particle i's gather within supf lsearch: from its candidate list where
+    !> that holds every particle within the radius, else from the cells (the buffers are
+    !> arguments: the parallel region's private copies are not host-associated).
+    subroutine neighbours_within(i, lsearch, r2, vb, ib, m)
+      integer(ip), intent(in) :: i
+      real(dp), intent(in) :: lsearch
+      real(dp), allocatable, intent(inout) :: r2(:), vb(:)
+      integer(ip), allocatable, intent(inout) :: ib(:)
+      integer(ip), intent(out) :: m
+
+      if (mode == GATHER_LISTS) then
+        if (sh%supf * lsearch <= reach(i)) then
+          call gather_listed(i, lsearch, n, x, y, cstart(i), ccount(i), cand, vol, sh%supf, r2, vb, ib, m)
+          return
+        end if
+      end if
+      call gather(i, lsearch, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, sh%supf, &
+                  mode /= GATHER_CELLS, r2, vb, ib, m)
+    end subroutine neighbours_within
 
   end subroutine particle_lengths
 
@@ -246,26 +307,37 @@ contains
     il = 1.0_dp / lx
     gx = 0.0_dp
     dgx = 0.0_dp
-    do k = 1, m
-      q = r2(k) * il
-      call scaled_weight(sh, q, s, ds)
-      gx = gx + vb(k) * s
-      dgx = dgx - vb(k) * ds * q * il
-    end do
+    if (sh%family == KERNEL_GAUSSIAN) then
+      do k = 1, m
+        q = r2(k) * il
+        call gaussian_scaled_weight(sh, q, s, ds)
+        gx = gx + vb(k) * s
+        dgx = dgx - vb(k) * ds * q * il
+      end do
+    else
+      do k = 1, m
+        q = r2(k) * il
+        call poly6_scaled_weight(sh%cw, q, s, ds)
+        gx = gx + vb(k) * s
+        dgx = dgx - vb(k) * ds * q * il
+      end do
+    end if
   end subroutine evaluate
 
   !> Distances r2 and volumes vb of the m particles within the support (supf
-  !> lsearch) of particle i, in cell order; the buffers grow as needed.
+  !> lsearch) of particle i, in cell order, or with by_index in index order (ib: the
+  !> indices); the buffers grow as needed.
   subroutine gather(i, lsearch, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, supf, &
-                    r2, vb, m)
+                    by_index, r2, vb, ib, m)
     integer(ip), intent(in) :: i, n, ncx, ncy
     real(dp), intent(in) :: lsearch, xs(n), ys(n), cs, vol(n), supf
     integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+    logical, intent(in) :: by_index
     real(dp), allocatable, intent(inout) :: r2(:), vb(:)
+    integer(ip), allocatable, intent(inout) :: ib(:)
     integer(ip), intent(out) :: m
-    integer(ip) :: ix, iy, jx0, jx1, jy, reach, k
-    real(dp) :: px, py, dx, dy, d2, s2
-    real(dp), allocatable :: tmp(:)
+    integer(ip) :: ix, iy, jx0, jx1, jy, reach, k, j, key
+    real(dp) :: px, py, dx, dy, d2, s2, rk, vk
 
     s2 = (supf * lsearch)**2
     reach = ceiling(supf * lsearch / cs)
@@ -281,27 +353,98 @@ contains
         dy = py - ys(k)
         d2 = dx * dx + dy * dy
         if (d2 < s2) then
-          if (m == size(r2)) then
-            allocate(tmp(2 * m)); tmp(:m) = r2; call move_alloc(tmp, r2)
-            allocate(tmp(2 * m)); tmp(:m) = vb; call move_alloc(tmp, vb)
-          end if
+          if (m == size(r2)) call grow(r2, vb, ib)
           m = m + 1
           r2(m) = sqrt(d2)
           vb(m) = vol(cell_members(k))
+          ib(m) = cell_members(k)
         end if
       end do
     end do
+    if (.not. by_index) return
+    do k = 2, m  ! by insertion: the cell order is close to the index order (solver::sort_by_cell)
+      key = ib(k); rk = r2(k); vk = vb(k)
+      j = k - 1
+      do while (j >= 1)
+        if (ib(j) <= key) exit
+        ib(j + 1) = ib(j); r2(j + 1) = r2(j); vb(j + 1) = vb(j)
+        j = j - 1
+      end do
+      ib(j + 1) = key; r2(j + 1) = rk; vb(j + 1) = vk
+    end do
   end subroutine gather
+
+  !> The gather's buffers, full, twice as long.
+  pure subroutine grow(r2, vb, ib)
+    real(dp), allocatable, intent(inout) :: r2(:), vb(:)
+    integer(ip), allocatable, intent(inout) :: ib(:)
+    real(dp), allocatable :: tmp(:)
+    integer(ip), allocatable :: itmp(:)
+    integer(ip) :: m
+
+    m = size(r2)
+    allocate(tmp(2 * m)); tmp(:m) = r2; call move_alloc(tmp, r2)
+    allocate(tmp(2 * m)); tmp(:m) = vb; call move_alloc(tmp, vb)
+    allocate(itmp(2 * m)); itmp(:m) = ib; call move_alloc(itmp, ib)
+  end subroutine grow
+
+  !> gather from particle i's candidate list cand(c0 : c0 + nc - 1) (ascending, i itself not
+  !> in it): the particles within supf lsearch in index order, i at its own, as gather with
+  !> by_index to the bit (x, y in particle order hold the values of xs, ys).
+  pure subroutine gather_listed(i, lsearch, n, x, y, c0, nc, cand, vol, supf, r2, vb, ib, m)
+    integer(ip), intent(in) :: i, n, c0, nc, cand(*)
+    real(dp), intent(in) :: lsearch, x(n), y(n), vol(n), supf
+    real(dp), allocatable, intent(inout) :: r2(:), vb(:)
+    integer(ip), allocatable, intent(inout) :: ib(:)
+    integer(ip), intent(out) :: m
+    integer(ip) :: k, j
+    real(dp) :: px, py, dx, dy, d2, s2
+    logical :: self_done
+
+    s2 = (supf * lsearch)**2
+    px = x(i)
+    py = y(i)
+    m = 0
+    self_done = .false.
+    do while (size(r2) < nc + 1)  ! room for every candidate and i
+      call grow(r2, vb, ib)
+    end do
+    do k = c0, c0 + nc - 1
+      j = cand(k)
+      if (.not. self_done .and. j > i) then
+        m = m + 1
+        r2(m) = 0.0_dp
+        vb(m) = vol(i)
+        self_done = .true.
+      end if
+      dx = px - x(j)
+      dy = py - y(j)
+      d2 = dx * dx + dy * dy
+      if (d2 < s2) then
+        m = m + 1
+        r2(m) = sqrt(d2)
+        vb(m) = vol(j)
+      end if
+    end do
+    if (.not. self_done) then
+      m = m + 1
+      r2(m) = 0.0_dp
+      vb(m) = vol(i)
+    end if
+  end subroutine gather_listed
 
   !> Owned-pair lists for per-particle supports sup(i) = supf l(i): particle a lists b when
   !> r < sup(a) and a owns the pair (sup(b) < sup(a), or equal and b later in cell order),
   !> pairs of two non-targets (index > nt) left out.  Lists in nbr(nstart(a) : nstart(a+1)-1),
   !> ascending in cell order; a counting pass, then the fill.  needed > cap: nbr too small
-  !> (call again with a larger one); ntot = number of pairs, -1 on 32-bit overflow.
+  !> (call again with a larger one); ntot = number of pairs, -1 on 32-bit overflow.  With
+  !> owned_only false, the candidate lists of the skin instead: every b /= a within sup(a)
+  !> (there the skin's radius), pairs of two non-targets left out, ascending in cell order.
   subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                                     sup, cap, nstart, nbr, counts, needed, ntot)
+                                     sup, owned_only, cap, nstart, nbr, counts, needed, ntot)
     integer(ip), intent(in) :: n, nt, ncx, ncy, cap
     real(dp), intent(in) :: xs(n), ys(n), cs, sup(n)
+    logical, intent(in) :: owned_only
     integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
     integer(ip), intent(out) :: nstart(n + 1), counts(n), needed, ntot
     integer(ip), intent(inout) :: nbr(cap)
@@ -356,28 +499,183 @@ contains
       do jy = max(iy - reach, 0), min(iy + reach, ncy - 1)
         do k = cell_start(jx0 + ncx * jy + 1), cell_start(jx1 + ncx * jy + 2) - 1
           if (k == pa) cycle
-          b = cell_members(k)
-          if (a > nt .and. b > nt) cycle
-          if (sup(b) > sa .or. (sup(b) == sa .and. k < pa)) cycle
+          ! the distance first: xs, ys run in cell order, sup(b) is a scattered read
           dx = px - xs(k)
           dy = py - ys(k)
-          if (dx * dx + dy * dy < s2) then
-            if (fill) nbr(nstart(a) + m) = b
-            m = m + 1
+          if (dx * dx + dy * dy >= s2) cycle
+          b = cell_members(k)
+          if (a > nt .and. b > nt) cycle
+          if (owned_only) then
+            if (sup(b) > sa .or. (sup(b) == sa .and. k < pa)) cycle
           end if
+          if (fill) nbr(nstart(a) + m) = b
+          m = m + 1
         end do
       end do
     end subroutine owned
 
   end subroutine adaptive_neighbour_list
 
+  !> Each candidate list cand(cstart(a) : cstart(a) + ccount(a) - 1) in ascending index, by
+  !> insertion (a list comes in cell order, close to the index order: solver::sort_by_cell).
+  !> The index order does not change while the lists are kept, so they are sorted once.
+  subroutine sort_candidates(n, cstart, ccount, cand)
+    integer(ip), intent(in) :: n, cstart(n), ccount(n)
+    integer(ip), intent(inout) :: cand(*)
+    integer(ip) :: a, k, j, key, c0
+
+    !$omp parallel do schedule(dynamic, 256) if(n >= min_pair_targets) private(k, j, key, c0)
+    do a = 1, n
+      c0 = cstart(a) - 1
+      do k = 2, ccount(a)
+        key = cand(c0 + k)
+        j = k - 1
+        do while (j >= 1)
+          if (cand(c0 + j) <= key) exit
+          cand(c0 + j + 1) = cand(c0 + j)
+          j = j - 1
+        end do
+        cand(c0 + j + 1) = key
+      end do
+    end do
+    !$omp end parallel do
+  end subroutine sort_candidates
+
+  !> How far each particle's candidate list still holds every neighbour: reach(i) such that
+  !> every j with |x_i - x_j| < reach(i) now is in i's list.  The lists hold every j that was
+  !> within radius(i) at x0, y0; since then particle j moved by d_j = x_j - x0_j, so a pair
+  !> left out is now at least radius(i) - |d_i - d_j| apart.  Every j within radius(i) of i
+  !> now lies in the cells within k_i = ceiling(radius(i) / cs) of i's cell, and
+  !> |d_i - d_j| <= |d_i - c| + hw with c and hw the centre and half diagonal of a box that
+  !> holds the displacements of the particles in those cells.  So
+  !>   reach(i) = radius(i) (1 - 1e-9) - |d_i - c| - hw,
+  !> exact (1e-9 for rounding) whatever the particles did.  The boxes: each cell's own, a
+  !> max filter over the cells within kc = ceiling(rc / cs), then filters of twice, four
+  !> times ... that reach (each from two of the last); i takes the first that reaches k_i.
+  !> Neighbourhoods this small keep a flow that moves as a whole or shears slowly within its
+  !> lists for many steps.
+  subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
+    integer(ip), intent(in) :: n, cell_of(n), ncx, ncy
+    real(dp), intent(in) :: x(n), y(n), x0(n), y0(n), radius(n), rc, cs
+    real(dp), intent(out) :: reach(n)
+    ! boxes as (min dx, -max dx, min dy, -max dy): one min for all four
+    real(dp), allocatable :: cell_box(:, :), row_box(:, :), near(:, :, :)
+    real(dp) :: b(4)
+    integer(ip) :: i, kc, nlev, lev, k, ix, iy, jx, jy, ncell
+
+    if (n == 0) return
+    ncell = ncx * ncy
+    kc = max(ceiling(rc / cs), 1)
+    nlev = 1
+    do while (kc * 2**(nlev - 1) < ceiling(maxval(radius) / cs))
+      nlev = nlev + 1
+    end do
+    allocate(cell_box(4, ncell), row_box(4, ncell), near(4, ncell, nlev))
+    cell_box = huge(1.0_dp)
+    do i = 1, n
+      b = [x(i) - x0(i), x0(i) - x(i), y(i) - y0(i), y0(i) - y(i)]
+      cell_box(:, cell_of(i)) = min(cell_box(:, cell_of(i)), b)
+    end do
+    !$omp parallel do schedule(static) if(ncell >= min_pointwise) private(ix, jx, b)
+    do iy = 0, ncy - 1  ! the filter over kc along the rows ...
+      do ix = 0, ncx - 1
+        b = huge(1.0_dp)
+        do jx = max(ix - kc, 0), min(ix + kc, ncx - 1)
+          b = min(b, cell_box(:, jx + ncx * iy + 1))
+        end do
+        row_box(:, ix + ncx * iy + 1) = b
+      end do
+    end do
+    !$omp end parallel do
+    !$omp parallel do schedule(static) if(ncell >= min_pointwise) private(ix, jy, b)
+    do iy = 0, ncy - 1  ! ... then along the columns
+      do ix = 0, ncx - 1
+        b = huge(1.0_dp)
+        do jy = max(iy - kc, 0), min(iy + kc, ncy - 1)
+          b = min(b, row_box(:, ix + ncx * jy + 1))
+        end do
+        near(:, ix + ncx * iy + 1, 1) = b
+      end do
+    end do
+    !$omp end parallel do
+    do lev = 2, nlev  ! reach 2k from two boxes of reach k, k cells to either side
+      k = kc * 2**(lev - 2)
+      !$omp parallel do schedule(static) if(ncell >= min_pointwise) private(ix)
+      do iy = 0, ncy - 1
+        do ix = 0, ncx - 1
+          row_box(:, ix + ncx * iy + 1) = min(near(:, max(ix - k, 0) + ncx * iy + 1, lev - 1), &
+                                             near(:, min(ix + k, ncx - 1) + ncx * iy + 1, lev - 1))
+        end do
+      end do
+      !$omp end parallel do
+      !$omp parallel do schedule(static) if(ncell >= min_pointwise) private(ix)
+      do iy = 0, ncy - 1
+        do ix = 0, ncx - 1
+          near(:, ix + ncx * iy + 1, lev) = min(row_box(:, ix + ncx * max(iy - k, 0) + 1), &
+                                               row_box(:, ix + ncx * min(iy + k, ncy - 1) + 1))
+        end do
+      end do
+      !$omp end parallel do
+    end do
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(lev, b)
+    do i = 1, n
+      lev = 1
+      do while (kc * 2**(lev - 1) < ceiling(radius(i) / cs))
+        lev = lev + 1
+      end do
+      b = near(:, cell_of(i), lev)
+      ! the box [b1, -b2] x [b3, -b4]: its centre and half diagonal
+      reach(i) = radius(i) * (1.0_dp - 1.0e-9_dp) &
+                 - hypot(x(i) - x0(i) - 0.5_dp * (b(1) - b(2)), y(i) - y0(i) - 0.5_dp * (b(3) - b(4))) &
+                 - 0.5_dp * hypot(b(1) + b(2), b(3) + b(4))
+    end do
+    !$omp end parallel do
+  end subroutine candidate_reach
+
+  !> The owned-pair lists from the candidate lists (sorted by sort_candidates): the pairs of
+  !> adaptive_neighbour_list, but ties of equal supports owned by the lower index and each
+  !> list in ascending index, so that they do not depend on the binning and stay the same
+  !> lists while the candidates are kept.  a's list in nbr(cstart(a) : cstart(a) +
+  !> counts(a) - 1), the slot of its candidates.  short = number of particles whose support
+  !> sup(a) passes their reach (candidate_reach): their lists may miss a pair, build anew.
+  subroutine owned_from_candidates(n, nt, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
+    integer(ip), intent(in) :: n, nt, cstart(n), ccount(n), cand(*)
+    real(dp), intent(in) :: x(n), y(n), sup(n), reach(n)
+    integer(ip), intent(inout) :: nbr(*)
+    integer(ip), intent(out) :: counts(n), short
+    integer(ip) :: a, k, b, m
+    real(dp) :: sa, s2, dx, dy
+
+    short = 0
+    !$omp parallel do schedule(dynamic, 64) if(n >= min_pair_targets) private(k, b, m, sa, s2, dx, dy) &
+    !$omp reduction(+:short)
+    do a = 1, n
+      sa = sup(a)
+      if (sa > reach(a)) short = short + 1
+      s2 = sa * sa
+      m = 0
+      do k = cstart(a), cstart(a) + ccount(a) - 1
+        b = cand(k)
+        dx = x(a) - x(b)
+        dy = y(a) - y(b)
+        if (dx * dx + dy * dy >= s2) cycle
+        if (a > nt .and. b > nt) cycle
+        if (sup(b) > sa .or. (sup(b) == sa .and. b < a)) cycle
+        nbr(cstart(a) + m) = b
+        m = m + 1
+      end do
+      counts(a) = m
+    end do
+    !$omp end parallel do
+  end subroutine owned_from_candidates
+
   !> The depth gradient with the grad-h correction, and where asked for the raw
   !> velocity-gradient and viscous sums (as kernel_sums::pair_sums, the kernels averaged over
   !> the pair's two lengths), for the targets 1..nt; the depths come from particle_lengths.
-  subroutine adaptive_pair_sums(nt, n, x, y, u, v, vol, l, omega, sh, nstart, nbr, nstrip, strip_first, &
+  subroutine adaptive_pair_sums(nt, n, x, y, u, v, vol, l, omega, sh, nstart, counts, nbr, nstrip, strip_first, &
                                 strip_members, with_velocity, with_viscous, nts, ntl, dhdx, dhdy, &
                                 gxx, gxy, gyx, gyy, lu, lv)
-    integer(ip), intent(in) :: nt, n, nstart(n + 1), nbr(*), nstrip, nts, ntl
+    integer(ip), intent(in) :: nt, n, nstart(n), counts(n), nbr(*), nstrip, nts, ntl
     integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
     real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), omega(n)
     type(shape_t), intent(in) :: sh
@@ -387,6 +685,10 @@ contains
     integer(ip) :: a, b, k, s, t, colour
     real(dp) :: dx, dy, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa
     real(dp) :: gx, gy, sxx, sxy, syx, syy, su, sv
+    real(dp), allocatable :: il(:), fg(:), fl(:)
+
+    allocate(il(n), fg(n), fl(n))
+    call kernel_factors(sh, n, l, il, fg, fl)
 
     !$omp parallel do schedule(static) if(nt >= min_pointwise)
     do a = 1, nt
@@ -404,20 +706,20 @@ contains
         do t = strip_first(s), strip_first(s + 1) - 1
           a = strip_members(t)
           va = vol(a)
-          ila = 1.0_dp / l(a)
+          ila = il(a)
           oa = 1.0_dp / omega(a)
           gx = 0.0_dp; gy = 0.0_dp
           sxx = 0.0_dp; sxy = 0.0_dp; syx = 0.0_dp; syy = 0.0_dp
           su = 0.0_dp; sv = 0.0_dp
-          do k = nstart(a), nstart(a + 1) - 1
+          do k = nstart(a), nstart(a) + counts(a) - 1
             b = nbr(k)
             vb = vol(b)
-            ilb = 1.0_dp / l(b)
+            ilb = il(b)
             dx = x(a) - x(b)
             dy = y(a) - y(b)
             r = sqrt(dx * dx + dy * dy)
-            fa = gradient(sh, r, ila)
-            fb = gradient(sh, r, ilb)
+            fa = gradient(sh, r, ila, fg(a))
+            fb = gradient(sh, r, ilb, fg(b))
             fm = 0.5_dp * (fa + fb)
             fp = 0.5_dp * (fa * oa + fb / omega(b))
             gx = gx + vb * fp * dx
@@ -427,7 +729,7 @@ contains
               dhdy(b) = dhdy(b) - va * fp * dy
             end if
             fv = fm
-            if (with_viscous) lw = 0.5_dp * (laplacian(sh, r, ila) + laplacian(sh, r, ilb))
+            if (with_viscous) lw = 0.5_dp * (laplacian(sh, r, ila, fl(a)) + laplacian(sh, r, ilb, fl(b)))
             include "pair_motion_terms.inc"
           end do
           if (a <= nt) then
@@ -447,9 +749,9 @@ contains
   !> its source's; a ghost (nt < j <= nown) takes its fluid partner's P, so that the wall
   !> pushes on each particle with that particle's coefficient.  Lists and strips as
   !> adaptive_pair_sums.
-  subroutine adaptive_pressure_sums(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, sh, nstart, nbr, nstrip, &
-                                    strip_first, strip_members, ax, ay)
-    integer(ip), intent(in) :: nt, nown, n, nstart(n + 1), nbr(*), nstrip
+  subroutine adaptive_pressure_sums(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, sh, nstart, counts, nbr, &
+                                    nstrip, strip_first, strip_members, ax, ay)
+    integer(ip), intent(in) :: nt, nown, n, nstart(n), counts(n), nbr(*), nstrip
     integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
     real(dp), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
     type(shape_t), intent(in) :: sh
@@ -457,7 +759,7 @@ contains
     real(dp) :: none(1)
 
     call antisymmetric_pair_sums(PAIR_EARTH_PRESSURE, nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, &
-                                 none, none, none, none, 0.0_dp, 0.0_dp, sh, nstart, nbr, nstrip, strip_first, &
+                                 none, none, none, none, 0.0_dp, 0.0_dp, sh, nstart, counts, nbr, nstrip, strip_first, &
                                  strip_members, ax, ay)
   end subroutine adaptive_pressure_sums
 
@@ -474,9 +776,9 @@ contains
   !> derive from the energy; with equal lengths it is the global length's term exactly.
   !> Ghosts (at rest) and periodic copies act as neighbours only, with the depths and wave
   !> speeds given.  Lists and strips as adaptive_pair_sums.
-  subroutine adaptive_artificial_viscosity(nt, n, x, y, u, v, vol, l, depth, wave, alpha, eps, sh, nstart, nbr, &
-                                           nstrip, strip_first, strip_members, ax, ay)
-    integer(ip), intent(in) :: nt, n, nstart(n + 1), nbr(*), nstrip
+  subroutine adaptive_artificial_viscosity(nt, n, x, y, u, v, vol, l, depth, wave, alpha, eps, sh, nstart, counts, &
+                                           nbr, nstrip, strip_first, strip_members, ax, ay)
+    integer(ip), intent(in) :: nt, n, nstart(n), counts(n), nbr(*), nstrip
     integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
     real(dp), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), depth(n), wave(n), alpha, eps
     type(shape_t), intent(in) :: sh
@@ -484,7 +786,7 @@ contains
     real(dp) :: none(1)
 
     call antisymmetric_pair_sums(PAIR_ARTIFICIAL_VISCOSITY, nt, nt, n, x, y, vol, l, none, none, none, none, &
-                                 u, v, depth, wave, alpha, eps, sh, nstart, nbr, nstrip, strip_first, &
+                                 u, v, depth, wave, alpha, eps, sh, nstart, counts, nbr, nstrip, strip_first, &
                                  strip_members, ax, ay)
   end subroutine adaptive_artificial_viscosity
 
@@ -493,9 +795,9 @@ contains
   !> +V_a F_ab.  The strips in three colours (the module's comment): the sums do not depend
   !> on the thread count.  Arrays a term does not use may have length 1.
   subroutine antisymmetric_pair_sums(term, nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, u, v, depth, wave, &
-                                     alpha, eps, sh, nstart, nbr, nstrip, strip_first, strip_members, ax, ay)
+                                     alpha, eps, sh, nstart, counts, nbr, nstrip, strip_first, strip_members, ax, ay)
     integer, intent(in) :: term
-    integer(ip), intent(in) :: nt, nown, n, nstart(n + 1), nbr(*), nstrip
+    integer(ip), intent(in) :: nt, nown, n, nstart(n), counts(n), nbr(*), nstrip
     integer(ip), intent(in) :: strip_first(nstrip + 1), strip_members(n)
     real(dp), intent(in) :: x(n), y(n), vol(n), l(n), omega(*), pxx(*), pxy(*), pyy(*)
     real(dp), intent(in) :: u(*), v(*), depth(*), wave(*), alpha, eps
@@ -503,7 +805,10 @@ contains
     real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip) :: a, b, k, s, t, colour
     real(dp) :: dx, dy, r, fx, fy, sx, sy, va
+    real(dp), allocatable :: il(:), fg(:), fl(:)
 
+    allocate(il(n), fg(n), fl(n))
+    call kernel_factors(sh, n, l, il, fg, fl)
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
       !$omp private(t, a, b, k, dx, dy, r, fx, fy, sx, sy, va)
@@ -512,7 +817,7 @@ contains
           a = strip_members(t)
           va = vol(a)
           sx = 0.0_dp; sy = 0.0_dp
-          do k = nstart(a), nstart(a + 1) - 1
+          do k = nstart(a), nstart(a) + counts(a) - 1
             b = nbr(k)
             dx = x(a) - x(b)
             dy = y(a) - y(b)
@@ -558,8 +863,8 @@ contains
       else
         bxx = pxx(b); bxy = pxy(b); byy = pyy(b)
       end if
-      fa = gradient(sh, r, 1.0_dp / l(a)) / omega(a)
-      fb = gradient(sh, r, 1.0_dp / l(b)) / omega(b)
+      fa = gradient(sh, r, il(a), fg(a)) / omega(a)
+      fb = gradient(sh, r, il(b), fg(b)) / omega(b)
       cxx = axx * fa + bxx * fb
       cxy = axy * fa + bxy * fb
       cyy = ayy * fa + byy * fb
@@ -582,7 +887,7 @@ contains
       lab = 0.5_dp * (l(a) + l(b))
       pij = -alpha * 0.5_dp * (wave(a) + wave(b)) * lab * vr &
             / ((r * r + eps * lab * lab) * max(0.5_dp * (depth(a) + depth(b)), tiny(1.0_dp))) &
-            * 0.5_dp * (gradient(sh, r, 1.0_dp / l(a)) + gradient(sh, r, 1.0_dp / l(b)))
+            * 0.5_dp * (gradient(sh, r, il(a), fg(a)) + gradient(sh, r, il(b), fg(b)))
       fx = pij * dx
       fy = pij * dy
     end subroutine viscosity_pair

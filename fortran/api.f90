@@ -485,64 +485,103 @@ end subroutine fold_peak_fields
 
 ! One smoothing length per particle (adaptive_smoothing).
 subroutine particle_lengths(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, &
-                            family, dims, b, l_cap, tol, max_iter, l, h, omega, status)
+                            family, dims, b, l_cap, tol, max_iter, mode, nl, x, y, cstart, ccount, ncand, cand, &
+                            reach, l, h, omega, status)
+  ! mode: adaptive_smoothing::GATHER_CELLS, _INDEX or _LISTS; with _LISTS the gathers read
+  ! the skin's candidate lists where they reach (x, y, cstart, ccount, cand, reach of nl = n
+  ! particles; else arrays of length 1, not read)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, lengths_impl => particle_lengths
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncx, ncy, family, dims, max_iter
-  real(c_double), intent(in) :: xs(n), ys(n), cs, vol(n), b, l_cap, tol
+  integer(c_int), intent(in) :: nt, n, ncx, ncy, family, dims, max_iter, mode, nl, ncand
+  real(c_double), intent(in) :: xs(n), ys(n), cs, vol(n), b, l_cap, tol, x(nl), y(nl), reach(nl)
   integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
+  integer(c_int), intent(in) :: cstart(nl), ccount(nl), cand(ncand)
   real(c_double), intent(inout) :: l(n), h(nt), omega(nt)
   integer(c_int), intent(inout) :: status(nt)
   call lengths_impl(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, &
-                    make_shape(family, dims), b, l_cap, tol, max_iter, l, h, omega, status)
+                    make_shape(family, dims), b, l_cap, tol, max_iter, int(mode), x, y, cstart, ccount, cand, &
+                    reach, l, h, omega, status)
 end subroutine particle_lengths
 
 subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                                   sup, cap, nstart, nbr, counts, needed, ntot)
+                                   sup, owned_only, cap, nstart, nbr, counts, needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: list_impl => adaptive_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap
+  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap, owned_only
   real(c_double), intent(in) :: xs(n), ys(n), cs, sup(n)
   integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
   integer(c_int), intent(inout) :: nstart(n + 1), counts(n), nbr(cap)
   integer(c_int), intent(out) :: needed, ntot
   call list_impl(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                 sup, cap, nstart, nbr, counts, needed, ntot)
+                 sup, owned_only /= 0, cap, nstart, nbr, counts, needed, ntot)
 end subroutine adaptive_neighbour_list
 
+! The skin's candidate lists (adaptive_smoothing): sorted to this step's cell order, how far
+! each still reaches, and the owned-pair lists taken from them.
+subroutine sort_candidates(n, ncand, cstart, ccount, cand)
+  use, intrinsic :: iso_c_binding, only: c_int
+  use adaptive_smoothing, only: sort_impl => sort_candidates
+  implicit none
+  integer(c_int), intent(in) :: n, ncand, cstart(n), ccount(n)
+  integer(c_int), intent(inout) :: cand(ncand)
+  call sort_impl(n, cstart, ccount, cand)
+end subroutine sort_candidates
+
+subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use adaptive_smoothing, only: reach_impl => candidate_reach
+  implicit none
+  integer(c_int), intent(in) :: n, cell_of(n), ncx, ncy
+  real(c_double), intent(in) :: x(n), y(n), x0(n), y0(n), radius(n), rc, cs
+  real(c_double), intent(inout) :: reach(n)
+  call reach_impl(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
+end subroutine candidate_reach
+
+subroutine owned_from_candidates(n, nt, ncand, nnbr, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use adaptive_smoothing, only: owned_impl => owned_from_candidates
+  implicit none
+  integer(c_int), intent(in) :: n, nt, ncand, nnbr, cstart(n), ccount(n), cand(ncand)
+  real(c_double), intent(in) :: x(n), y(n), sup(n), reach(n)
+  integer(c_int), intent(inout) :: nbr(nnbr), counts(n)
+  integer(c_int), intent(out) :: short
+  call owned_impl(n, nt, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
+end subroutine owned_from_candidates
+
 subroutine adaptive_pair_sums(nt, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, l, omega, family, dims, nstart, &
-                              nbr, strip_first, strip_members, with_velocity, with_viscous, dhdx, dhdy, &
+                              counts, nbr, strip_first, strip_members, with_velocity, with_viscous, dhdx, dhdy, &
                               gxx, gxy, gyx, gyy, lu, lv)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, sums_impl => adaptive_pair_sums
   implicit none
   integer(c_int), intent(in) :: nt, n, ncap, nstrip, nts, ntl, family, dims, with_velocity, with_viscous
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), omega(n)
-  integer(c_int), intent(in) :: nstart(n + 1), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
   real(c_double), intent(inout) :: dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
-  call sums_impl(nt, n, x, y, u, v, vol, l, omega, make_shape(family, dims), nstart, nbr, nstrip, strip_first, &
+  call sums_impl(nt, n, x, y, u, v, vol, l, omega, make_shape(family, dims), nstart, counts, nbr, nstrip, &
+                 strip_first, &
                  strip_members, with_velocity /= 0, with_viscous /= 0, nts, ntl, dhdx, dhdy, &
                  gxx, gxy, gyx, gyy, lu, lv)
 end subroutine adaptive_pair_sums
 
 subroutine adaptive_pressure_sums(nt, nown, n, ncap, nstrip, x, y, vol, l, omega, pxx, pxy, pyy, family, dims, &
-                                  nstart, nbr, strip_first, strip_members, ax, ay)
+                                  nstart, counts, nbr, strip_first, strip_members, ax, ay)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, pressure_impl => adaptive_pressure_sums
   implicit none
   integer(c_int), intent(in) :: nt, nown, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
-  integer(c_int), intent(in) :: nstart(n + 1), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call pressure_impl(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, make_shape(family, dims), nstart, nbr, &
+  call pressure_impl(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, make_shape(family, dims), nstart, counts, nbr, &
                      nstrip, strip_first, strip_members, ax, ay)
 end subroutine adaptive_pressure_sums
 
 subroutine adaptive_artificial_viscosity(nt, n, ncap, nstrip, x, y, u, v, vol, l, h, c, alpha, eps, family, dims, &
-                                         nstart, nbr, strip_first, strip_members, ax, ay)
+                                         nstart, counts, nbr, strip_first, strip_members, ax, ay)
   ! Monaghan-type artificial viscosity with per-particle lengths, pair-symmetric (l_ij and
   ! the kernels' mean; adaptive_smoothing::adaptive_artificial_viscosity), added to ax, ay.
   use, intrinsic :: iso_c_binding, only: c_int, c_double
@@ -550,9 +589,9 @@ subroutine adaptive_artificial_viscosity(nt, n, ncap, nstrip, x, y, u, v, vol, l
   implicit none
   integer(c_int), intent(in) :: nt, n, ncap, nstrip, family, dims
   real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), h(n), c(n), alpha, eps
-  integer(c_int), intent(in) :: nstart(n + 1), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call av_impl(nt, n, x, y, u, v, vol, l, h, c, alpha, eps, make_shape(family, dims), nstart, nbr, nstrip, &
+  call av_impl(nt, n, x, y, u, v, vol, l, h, c, alpha, eps, make_shape(family, dims), nstart, counts, nbr, nstrip, &
                strip_first, strip_members, ax, ay)
 end subroutine adaptive_artificial_viscosity
 

@@ -120,6 +120,11 @@ class Neighbours:
         self.nt = 0
         self.ntot = 0
         self.lists_current = False  # the lists describe the particles binned last
+        self._skin_key = self._next_key = None  # the skin's candidate lists (build_adaptive)
+        self._skin_n = 0
+        self.skin_usable = False
+        self.cand = np.zeros(1024, np.int32)
+        self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
 
     def _grid(self, x, y, support):
         cs = cell_side(support)
@@ -199,25 +204,21 @@ class Neighbours:
         self._strips(support)
         self.lists_current = False
 
-    def build_adaptive(self, nt: int, sup: np.ndarray) -> None:
+    def build_adaptive(self, nt: int, sup: np.ndarray, skin: bool = False) -> None:
         """Owned-pair lists for per-particle supports sup (adaptive_smoothing): a pair is
         listed once, by the particle with the larger support, when r is below it; the set
-        binned last (bin) with cells from a reference support."""
+        binned last (bin) with cells from a reference support.  With skin, from the
+        candidate lists (reused while skin_ready found them reaching, else built anew from
+        the cells): the same lists to the bit."""
         require(sup)
         n = self.n
-        self.nstart = self._buffer("nstart", n + 1, np.int32)
-        self.counts = self._buffer("counts", max(n, 1), np.int32)
-        while True:
-            needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
-                                                         self.ncx, self.ncy, self.cell_start, self.cell_members,
-                                                         sup[:n], self.nstart, self.nbr, self.counts[:n],
-                                                         n=n, cap=len(self.nbr))
-            if ntot < 0:
-                raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
-            if needed <= len(self.nbr):
-                break
-            self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)
-        self.nt, self.ntot = nt, int(ntot)
+        if skin:
+            self._skin_lists(nt, sup)
+        else:
+            self.nstart = self._buffer("nstart", n + 1, np.int32)
+            self.counts = self._buffer("counts", max(n, 1), np.int32)
+            self.nbr, ntot = self._scan(nt, sup, True, self.nstart, self.counts, self.nbr)
+            self.nt, self.ntot = nt, ntot
         self.lists_current = True
         nfirst = max(self.ncx, self.ncy) + 2
         if len(self.strip_first) < nfirst:
@@ -225,6 +226,87 @@ class Neighbours:
         # strips as high as the largest support (binning::build_strips), summed in three colours
         self.nstrip = int(_core.build_strips(self.cs, float(sup.max()) if n else self.cs, self.ncx, self.ncy,
                                              self.cell_start, self.strip_first, nfirst=len(self.strip_first)))
+
+    def _scan(self, nt: int, radius: np.ndarray, owned_only: bool, start, counts, out):
+        """adaptive_neighbour_list into start, counts and out (replaced by a larger array
+        when too small); returns (out, number of entries)."""
+        n = self.n
+        while True:
+            needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
+                                                         self.ncx, self.ncy, self.cell_start, self.cell_members,
+                                                         radius[:n], int(owned_only), start, out, counts[:n],
+                                                         n=n, cap=len(out))
+            if ntot < 0:
+                raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
+            if needed <= len(out):
+                return out, int(ntot)
+            out = np.zeros(int(needed * 1.1) + 1024, np.int32)
+
+    # The skin (a Verlet list): candidate lists of every particle within SKIN times its
+    # support when built, in index order, kept while they still hold every neighbour within
+    # the support (candidate_reach: exact, whatever the particles did); each step's lengths
+    # gather from them and its owned-pair lists are filtered from them, equal to the bit to
+    # those built from the cells that step.  1.2 measured best (docs/performance.md).
+    SKIN = 1.2
+
+    def skin_ready(self, key) -> bool:
+        """Whether the candidate lists serve the set binned last (the same particles and
+        periodic copies as when built: key equal, and not forgotten since), and if so each
+        particle's reach now.  The next skin build records key as its set's."""
+        self._next_key = key
+        if self._skin_key is None or key != self._skin_key or self.n != self._skin_n:
+            self._skin_key = None
+            self.skin_usable = False
+            return False
+        self._reach()
+        self.skin_usable = True
+        return True
+
+    def _skin_lists(self, nt: int, sup: np.ndarray) -> None:
+        n = self.n
+        if self.skin_usable:
+            short = self._owned_from_candidates(nt, sup)
+            if short == 0:
+                return
+            self.skin_rebuilds_short += 1
+        self.skin_builds += 1
+        self.radius = self._buffer("skin_radius", n, np.float64)
+        np.multiply(sup[:n], self.SKIN, out=self.radius)
+        self.cstart = self._buffer("cstart", n + 1, np.int32)
+        self.ccount = self._buffer("ccount", max(n, 1), np.int32)
+        self.cand, _ = self._scan(nt, self.radius, False, self.cstart, self.ccount, self.cand)
+        _core.sort_candidates(self.cstart[:n], self.ccount[:n], self.cand, n=n, ncand=len(self.cand))
+        self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
+        self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
+        self.reach = self._buffer("skin_reach", n, np.float64)
+        self._reach()
+        self._skin_key, self._skin_n = self._next_key, n
+        self.skin_usable = True
+        if self._owned_from_candidates(nt, sup):
+            raise RuntimeError("fresh candidate lists miss a pair")  # cannot happen: reach = radius (1 - 1e-9)
+
+    def _reach(self) -> None:
+        """How far each candidate list still holds every neighbour (candidate_reach), the
+        fine boxes over the reference support's skin."""
+        _core.candidate_reach(self.x, self.y, self.x0, self.y0, self.radius, self.SKIN * self.support, self.cell_of,
+                              self.cs, self.ncx, self.ncy, self.reach, n=self.n)
+
+    def _owned_from_candidates(self, nt: int, sup: np.ndarray) -> int:
+        n = self.n
+        if len(self.nbr) < len(self.cand):
+            self.nbr = np.zeros(len(self.cand), np.int32)
+        self.counts = self._buffer("counts", max(n, 1), np.int32)
+        short = int(_core.owned_from_candidates(nt, self.x, self.y, sup[:n], self.reach,
+                                                self.cstart[:n], self.ccount[:n], self.cand, self.nbr,
+                                                self.counts[:n], n=n, ncand=len(self.cand), nnbr=len(self.nbr)))
+        self.nstart = self.cstart
+        self.nt, self.ntot = nt, int(self.counts[:n].sum())
+        return short
+
+    def forget_skin(self) -> None:
+        """The candidate lists no longer describe the particles (replaced or permuted)."""
+        self._skin_key = None
+        self.skin_usable = False
 
     def _buffer(self, name: str, n: int, dtype) -> np.ndarray:
         """A view of n entries of the named buffer, grown by half when too small."""
@@ -245,6 +327,7 @@ class Neighbours:
     def forget(self) -> None:
         """Drop last build's counts (the particles were permuted or replaced)."""
         self.counts[:] = -1
+        self.forget_skin()
 
     def permute_targets(self, order: np.ndarray) -> None:
         """Keep last build's counts in step with a permutation of the first len(order) particles."""
@@ -252,6 +335,7 @@ class Neighbours:
         if len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
         self.lists_current = False
+        self.forget_skin()
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
@@ -387,17 +471,31 @@ LENGTH_TOLERANCE = 1e-10  # |G(l) - B^D V| <= tol B^D V: l consistent with its d
 LENGTH_ITERATIONS = 50    # Newton iterations at most (from last step's l: 2-4)
 
 
-def particle_lengths(nb: Neighbours, vol, kern: Kernel, B: float, l, h, omega, status, nt: int, l_cap: float):
+GATHERS = {"cells": 0, "index": 1, "lists": 2}  # adaptive_smoothing::GATHER_CELLS, _INDEX, _LISTS
+
+
+def particle_lengths(nb: Neighbours, vol, kern: Kernel, B: float, l, h, omega, status, nt: int, l_cap: float,
+                     gather: str = "cells"):
     """One smoothing length per particle for the first nt of the set binned last:
     l_i = B (V_i / h_i)^(1/D) with h_i = sum_j V_j W(r_ij, l_i), by safeguarded Newton from
     the l given (adaptive_smoothing::particle_lengths); h[:nt], Omega[:nt] (the grad-h
-    factor) and status[:nt] (iterations, -1 capped at l_cap, -2 not converged) with it."""
+    factor) and status[:nt] (iterations, -1 capped at l_cap, -2 not converged) with it.
+    Each particle's neighbours summed in cell order (gather "cells"), or in index order
+    ("index", the order of the skin's lists), or from nb's candidate lists where they reach
+    ("lists": nb.skin_ready true), the same lengths as "index" to the bit."""
     require(vol, l)
+    if gather == "lists":
+        sk = {"mode": GATHERS[gather], "x": nb.x, "y": nb.y, "cstart": nb.cstart[: nb.n], "ccount": nb.ccount[: nb.n],
+              "cand": nb.cand, "reach": nb.reach, "nl": nb.n, "ncand": len(nb.cand)}
+    else:
+        one = np.zeros(1, np.int32)
+        sk = {"mode": GATHERS[gather], "x": _NONE, "y": _NONE, "cstart": one, "ccount": one, "cand": one, "reach": _NONE,
+              "nl": 1, "ncand": 1}
     _core.particle_lengths(xs=nb.xs, ys=nb.ys, place=nb.place, cell_of=nb.cell_of, cs=nb.cs, ncx=nb.ncx,
                            ncy=nb.ncy, cell_start=nb.cell_start, cell_members=nb.cell_members, vol=vol[: nb.n],
                            family=kern.family, dims=kern.dims, b=B, l_cap=l_cap, tol=LENGTH_TOLERANCE,
                            max_iter=LENGTH_ITERATIONS, l=l[: nb.n], h=h[:nt], omega=omega[:nt],
-                           status=status[:nt], nt=nt, n=nb.n)
+                           status=status[:nt], nt=nt, n=nb.n, **sk)
 
 
 def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, dhdy, nt, velocity=None,
@@ -411,7 +509,7 @@ def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, 
                              dhdx=dhdx[:nt], dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0],
                              lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
                              nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1,
-                             nstart=nb.nstart[: nb.n + 1], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
+                             nstart=nb.nstart[: nb.n], counts=nb.counts[: nb.n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
                              strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
                              **kern.shape_args())
 
@@ -424,7 +522,7 @@ def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel
     adaptive_smoothing::adaptive_pressure_sums."""
     _core.adaptive_pressure_sums(nt=nt, nown=nown, n=nb.n, x=nb.x, y=nb.y, vol=vol, l=l, omega=omega,
                                  pxx=pressure[0], pxy=pressure[1], pyy=pressure[2], ax=ax[:nt], ay=ay[:nt],
-                                 nstart=nb.nstart[: nb.n + 1], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
+                                 nstart=nb.nstart[: nb.n], counts=nb.counts[: nb.n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
                                  strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
                                  **kern.shape_args())
 
@@ -440,7 +538,7 @@ def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kern
     n = nb.n
     _core.adaptive_artificial_viscosity(nt=nt, n=n, x=nb.x, y=nb.y, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], h=h[:n],
                                         c=c[:n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt],
-                                        nstart=nb.nstart[: n + 1], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
+                                        nstart=nb.nstart[:n], counts=nb.counts[:n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
                                         strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
                                         **kern.shape_args())
 

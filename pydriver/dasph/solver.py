@@ -211,8 +211,15 @@ class Simulation:
 
     def copy_margin(self) -> float:
         """How far from a periodic side particles are copied (m): the largest support, with
-        headroom for per-particle lengths (checked after their iteration, _adaptive_sums)."""
-        return self.max_support() * (self.COPY_HEADROOM if self.adaptive else 1.0)
+        headroom for per-particle lengths (checked after their iteration, _adaptive_sums),
+        rounded up to a power of 1.1 there: copies beyond every support have no pairs, and a
+        margin that changes only when the supports grow past a step of it keeps the copies
+        the same set from step to step, so that the lists are kept (engine.Neighbours.SKIN)."""
+        if not self.adaptive:
+            return self.max_support()
+        m = self.max_support() * self.COPY_HEADROOM
+        margin = 1.1 ** math.ceil(math.log(m) / math.log(1.1))
+        return margin if margin >= m else 1.1 * margin
 
     def min_length(self) -> float:
         """The smallest smoothing length of the fluid (m)."""
@@ -291,8 +298,11 @@ class Simulation:
             x, y, vol = self.all_particles("x"), self.all_particles("y"), self.all_particles("vol")
             l = self.all_particles("l")
             self.nb.bin(x, y, self.kernel.support)
+            if not self.reuse_lists:
+                self.nb.forget_skin()
+            lists = self.nb.skin_ready(self._neighbour_set())
             engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
-                                    self.L_CAP * self.kernel.hs)
+                                    self.L_CAP * self.kernel.hs, gather="lists" if lists else "index")
             if not self._hooks["copies"] or self.max_support() <= margin:
                 break
             # a support grew past the copies: copy again with the new lengths, and iterate again
@@ -300,13 +310,24 @@ class Simulation:
             self.make_copies()
             margin = self.copy_margin()
         self.copy_lengths()
-        self.nb.build_adaptive(nf, self.kernel.support_factor * l)
+        self.nb.build_adaptive(nf, self.kernel.support_factor * l, skin=True)
         self.depth_length = self.kernel.hs
         nf = p.n_fluid
         grad = self._gradient_term.gradient_buffers() if self._gradient_term else (np.empty(nf), np.empty(nf))
         engine.adaptive_pair_sums(self.nb, self.all_particles("u"), self.all_particles("v"), vol, l,
                                   self.ext["omega"][: self.n_all], self.kernel, *grad, nt=nf,
                                   velocity=self._velocity_buffers, viscous=self._viscous_buffers)
+
+    # per-particle lengths: the lists of a step come from the candidate lists of a skin, kept
+    # across steps while they reach (engine.Neighbours.SKIN); False builds them from the cells
+    # every step (the same lists and sums to the bit; tests compare the two)
+    reuse_lists = True
+
+    def _neighbour_set(self):
+        """What identifies the neighbour set between two steps, besides the replacements and
+        permutations that reset the skin: its size and the periodic copies' sources and images."""
+        m = self.n_all - self.p.n
+        return (self.n_all,) + tuple(t.src[:m].tobytes() + t.image[:m].tobytes() for t in self._hooks["copies"])
 
     def smoothing_length(self) -> float:
         p = self.p
