@@ -124,6 +124,7 @@ class Neighbours:
         self._skin_n = 0
         self.skin_usable = False
         self.cand = np.zeros(1024, np.int32)
+        self._widen = np.ones(0)
         self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
 
     def _grid(self, x, y, support):
@@ -248,6 +249,13 @@ class Neighbours:
     # gather from them and its owned-pair lists are filtered from them, equal to the bit to
     # those built from the cells that step.  1.2 measured best (docs/performance.md).
     SKIN = 1.2
+    WIDEN, WIDEN_MAX = 1.25, 2.0  # a list that fell short: its skin widened by WIDEN, up to WIDEN_MAX times
+
+    def _skin_widen(self, n: int) -> np.ndarray:
+        """Each particle's skin factor over SKIN (1 for a new particle set)."""
+        if len(self._widen) != n:
+            self._widen = np.ones(n)
+        return self._widen
 
     def skin_ready(self, key) -> bool:
         """Whether the candidate lists serve the set binned last (the same particles and
@@ -264,14 +272,20 @@ class Neighbours:
 
     def _skin_lists(self, nt: int, sup: np.ndarray) -> None:
         n = self.n
+        widen = self._skin_widen(n)
         if self.skin_usable:
             short = self._owned_from_candidates(nt, sup)
             if short == 0:
                 return
             self.skin_rebuilds_short += 1
+            # the lists that fell short are those of particles moving against their
+            # neighbours (a front): theirs get a wider skin, the rest keep theirs
+            fell = sup[:n] > self.reach[:n]
+            widen[fell] = np.minimum(self.WIDEN * widen[fell], self.WIDEN_MAX)
         self.skin_builds += 1
         self.radius = self._buffer("skin_radius", n, np.float64)
         np.multiply(sup[:n], self.SKIN, out=self.radius)
+        self.radius *= widen
         self.cstart = self._buffer("cstart", n + 1, np.int32)
         self.ccount = self._buffer("ccount", max(n, 1), np.int32)
         self.cand, _ = self._scan(nt, self.radius, False, self.cstart, self.ccount, self.cand)
@@ -307,6 +321,7 @@ class Neighbours:
         """The candidate lists no longer describe the particles (replaced or permuted)."""
         self._skin_key = None
         self.skin_usable = False
+        self._widen = np.ones(0)
 
     def _buffer(self, name: str, n: int, dtype) -> np.ndarray:
         """A view of n entries of the named buffer, grown by half when too small."""
@@ -335,7 +350,11 @@ class Neighbours:
         if len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
         self.lists_current = False
+        widen = self._widen
         self.forget_skin()
+        if len(widen) >= k:  # the skins learnt go with their particles
+            widen[:k] = widen[:k][order]
+            self._widen = widen
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
