@@ -440,17 +440,34 @@ contains
   !> (call again with a larger one); ntot = number of pairs, -1 on 32-bit overflow.  With
   !> owned_only false, the candidate lists of the skin instead: every b /= a within sup(a)
   !> (there the skin's radius), pairs of two non-targets left out, ascending in cell order.
+  !> With presized, one pass instead of two: the lists go into the slots nstart(a) :
+  !> nstart(a+1) - 1 given (sized from the last build), counts(a) = the list's true length,
+  !> needed = number of lists longer than their slot (then only their first entries are
+  !> written: call again without presized).
   subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                                     sup, owned_only, cap, nstart, nbr, counts, needed, ntot)
+                                     sup, owned_only, presized, cap, nstart, nbr, counts, needed, ntot)
     integer(ip), intent(in) :: n, nt, ncx, ncy, cap
     real(dp), intent(in) :: xs(n), ys(n), cs, sup(n)
-    logical, intent(in) :: owned_only
+    logical, intent(in) :: owned_only, presized
     integer(ip), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
-    integer(ip), intent(out) :: nstart(n + 1), counts(n), needed, ntot
+    integer(ip), intent(inout) :: nstart(n + 1)
+    integer(ip), intent(out) :: counts(n), needed, ntot
     integer(ip), intent(inout) :: nbr(cap)
     integer(ip) :: a, m
     integer(lp) :: total
 
+    if (presized) then
+      needed = 0
+      !$omp parallel do schedule(dynamic, 64) if(n >= min_pair_targets) private(m) reduction(+:needed)
+      do a = 1, n
+        call owned(a, .true., m)
+        counts(a) = m
+        if (m > nstart(a + 1) - nstart(a)) needed = needed + 1
+      end do
+      !$omp end parallel do
+      ntot = int(min(sum(int(counts, lp)), int(huge(1_ip), lp)), ip)
+      return
+    end if
     !$omp parallel do schedule(dynamic, 64) if(n >= min_pair_targets) private(m)
     do a = 1, n
       call owned(a, .false., m)
@@ -508,7 +525,9 @@ contains
           if (owned_only) then
             if (sup(b) > sa .or. (sup(b) == sa .and. k < pa)) cycle
           end if
-          if (fill) nbr(nstart(a) + m) = b
+          if (fill) then
+            if (nstart(a) + m < nstart(a + 1)) nbr(nstart(a) + m) = b
+          end if
           m = m + 1
         end do
       end do

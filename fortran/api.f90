@@ -505,17 +505,17 @@ subroutine particle_lengths(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_st
 end subroutine particle_lengths
 
 subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                                   sup, owned_only, cap, nstart, nbr, counts, needed, ntot)
+                                   sup, owned_only, presized, cap, nstart, nbr, counts, needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: list_impl => adaptive_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap, owned_only
+  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap, owned_only, presized
   real(c_double), intent(in) :: xs(n), ys(n), cs, sup(n)
   integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
   integer(c_int), intent(inout) :: nstart(n + 1), counts(n), nbr(cap)
   integer(c_int), intent(out) :: needed, ntot
   call list_impl(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                 sup, owned_only /= 0, cap, nstart, nbr, counts, needed, ntot)
+                 sup, owned_only /= 0, presized /= 0, cap, nstart, nbr, counts, needed, ntot)
 end subroutine adaptive_neighbour_list
 
 ! The skin's candidate lists (adaptive_smoothing): sorted to this step's cell order, how far

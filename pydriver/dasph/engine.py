@@ -228,14 +228,21 @@ class Neighbours:
         self.nstrip = int(_core.build_strips(self.cs, float(sup.max()) if n else self.cs, self.ncx, self.ncy,
                                              self.cell_start, self.strip_first, nfirst=len(self.strip_first)))
 
-    def _scan(self, nt: int, radius: np.ndarray, owned_only: bool, start, counts, out):
+    def _scan(self, nt: int, radius: np.ndarray, owned_only: bool, start, counts, out, presized=False):
         """adaptive_neighbour_list into start, counts and out (replaced by a larger array
-        when too small); returns (out, number of entries)."""
+        when too small); returns (out, number of entries).  presized: one pass into the
+        slots of start (and out) given; returns (out, -1) if a list is longer than its slot."""
         n = self.n
+        if presized:
+            needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
+                                                         self.ncx, self.ncy, self.cell_start, self.cell_members,
+                                                         radius[:n], int(owned_only), 1, start, out, counts[:n],
+                                                         n=n, cap=len(out))
+            return out, (-1 if needed else int(ntot))
         while True:
             needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
                                                          self.ncx, self.ncy, self.cell_start, self.cell_members,
-                                                         radius[:n], int(owned_only), start, out, counts[:n],
+                                                         radius[:n], int(owned_only), 0, start, out, counts[:n],
                                                          n=n, cap=len(out))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
@@ -283,12 +290,25 @@ class Neighbours:
             fell = sup[:n] > self.reach[:n]
             widen[fell] = np.minimum(self.WIDEN * widen[fell], self.WIDEN_MAX)
         self.skin_builds += 1
-        self.radius = self._buffer("skin_radius", n, np.float64)
-        np.multiply(sup[:n], self.SKIN, out=self.radius)
-        self.radius *= widen
+        radius = sup[:n] * self.SKIN * widen
         self.cstart = self._buffer("cstart", n + 1, np.int32)
         self.ccount = self._buffer("ccount", max(n, 1), np.int32)
-        self.cand, _ = self._scan(nt, self.radius, False, self.cstart, self.ccount, self.cand)
+        kept = False
+        if self._skin_n == n:
+            # one pass: slots from the last build's counts, scaled by the radii's ratio squared
+            # (a list longer than its slot: the two passes below)
+            slot = (1.1 * self.ccount[:n] * (radius / self.radius[:n]) ** 2).astype(np.int64) + 4
+            self.cstart[0] = 1
+            np.cumsum(slot, out=self.cstart[1:n + 1])
+            self.cstart[1:n + 1] += 1
+            if self.cstart[n] - 1 > len(self.cand):
+                self.cand = np.zeros(int(1.2 * self.cstart[n]) + 1024, np.int32)
+            self.cand, ntot = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand, presized=True)
+            kept = ntot >= 0
+        if not kept:
+            self.cand, _ = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand)
+        self.radius = self._buffer("skin_radius", n, np.float64)
+        self.radius[:] = radius
         _core.sort_candidates(self.cstart[:n], self.ccount[:n], self.cand, n=n, ncand=len(self.cand))
         self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
         self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
@@ -352,9 +372,11 @@ class Neighbours:
         self.lists_current = False
         widen = self._widen
         self.forget_skin()
-        if len(widen) >= k:  # the skins learnt go with their particles
+        if len(widen) >= k:  # the skins learnt and the list lengths go with their particles
             widen[:k] = widen[:k][order]
             self._widen = widen
+            self.ccount[:k] = self.ccount[:k][order]
+            self.radius[:k] = self.radius[:k][order]
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
