@@ -654,20 +654,23 @@ contains
   !> The owned-pair lists from the candidate lists (sorted by sort_candidates): the pairs of
   !> adaptive_neighbour_list, but ties of equal supports owned by the lower index and each
   !> list in ascending index, so that they do not depend on the binning and stay the same
-  !> lists while the candidates are kept.  a's list in nbr(cstart(a) : cstart(a) +
-  !> counts(a) - 1), the slot of its candidates.  short = number of particles whose support
-  !> sup(a) passes their reach (candidate_reach): their lists may miss a pair, build anew.
-  subroutine owned_from_candidates(n, nt, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
-    integer(ip), intent(in) :: n, nt, cstart(n), ccount(n), cand(*)
+  !> lists while the candidates are kept.  a's list in nbr(ostart(a) : ostart(a) +
+  !> counts(a) - 1), in the slot ostart(a) : ostart(a+1) - 1 given; over = number of lists
+  !> longer than their slot (only their first entries written: call again with slots of
+  !> counts).  short = number of particles whose support sup(a) passes their reach
+  !> (candidate_reach): their lists may miss a pair, build anew.
+  subroutine owned_from_candidates(n, nt, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, short, over)
+    integer(ip), intent(in) :: n, nt, cstart(n), ccount(n), cand(*), ostart(n + 1)
     real(dp), intent(in) :: x(n), y(n), sup(n), reach(n)
     integer(ip), intent(inout) :: nbr(*)
-    integer(ip), intent(out) :: counts(n), short
+    integer(ip), intent(out) :: counts(n), short, over
     integer(ip) :: a, k, b, m
     real(dp) :: sa, s2, dx, dy
 
     short = 0
+    over = 0
     !$omp parallel do schedule(dynamic, 64) if(n >= min_pair_targets) private(k, b, m, sa, s2, dx, dy) &
-    !$omp reduction(+:short)
+    !$omp reduction(+:short, over)
     do a = 1, n
       sa = sup(a)
       if (sa > reach(a)) short = short + 1
@@ -680,10 +683,11 @@ contains
         if (dx * dx + dy * dy >= s2) cycle
         if (a > nt .and. b > nt) cycle
         if (sup(b) > sa .or. (sup(b) == sa .and. b < a)) cycle
-        nbr(cstart(a) + m) = b
+        if (ostart(a) + m < ostart(a + 1)) nbr(ostart(a) + m) = b
         m = m + 1
       end do
       counts(a) = m
+      if (ostart(a) + m > ostart(a + 1)) over = over + 1
     end do
     !$omp end parallel do
   end subroutine owned_from_candidates

@@ -539,15 +539,16 @@ subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, r
   call reach_impl(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
 end subroutine candidate_reach
 
-subroutine owned_from_candidates(n, nt, ncand, nnbr, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
+subroutine owned_from_candidates(n, nt, ncand, nnbr, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, &
+                                 short, over)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: owned_impl => owned_from_candidates
   implicit none
-  integer(c_int), intent(in) :: n, nt, ncand, nnbr, cstart(n), ccount(n), cand(ncand)
+  integer(c_int), intent(in) :: n, nt, ncand, nnbr, cstart(n), ccount(n), cand(ncand), ostart(n + 1)
   real(c_double), intent(in) :: x(n), y(n), sup(n), reach(n)
   integer(c_int), intent(inout) :: nbr(nnbr), counts(n)
-  integer(c_int), intent(out) :: short
-  call owned_impl(n, nt, x, y, sup, reach, cstart, ccount, cand, nbr, counts, short)
+  integer(c_int), intent(out) :: short, over
+  call owned_impl(n, nt, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, short, over)
 end subroutine owned_from_candidates
 
 subroutine adaptive_pair_sums(nt, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, l, omega, family, dims, nstart, &

@@ -63,6 +63,15 @@ def test_the_reach_of_a_kept_list_holds_every_neighbour(motion):
     assert len(nb.pairs()[0]) > 10 * n
 
 
+def _plane(side, n):
+    """A square of fluid 1 m deep, side x side, on a 10 deg frictionless plane, per-particle lengths."""
+    return make_scene(scene={"dims": 2, "t_end": 1.0}, material={"rheology": "frictionless"},
+                      topography={"seg_length": [400.0], "seg_slope": [10.0], "s_start": -200.0},
+                      release={"s_min": -side, "s_max": 0.0, "y_min": -side / 2, "y_max": side / 2, "depth": 1.0,
+                               "n_particles": n},
+                      numerics={"B": 4.0, "smoothing": "particle", "threads": 1})
+
+
 def _run(sc, reuse, until=None, steps=None):
     Simulation.reuse_lists = reuse
     try:
@@ -92,11 +101,7 @@ def test_a_spreading_layer_with_kept_lists_equals_one_with_lists_built_every_ste
     them every step, bit for bit; the fastest particles move more than 10 supports, and the
     lists are built anew (they fall short) and kept (most steps)."""
     engine.set_threads(1)
-    sc = make_scene(scene={"dims": 2, "t_end": 1.0}, material={"rheology": "frictionless"},
-                    topography={"seg_length": [400.0], "seg_slope": [10.0], "s_start": -200.0},
-                    release={"s_min": -4.0, "s_max": 0.0, "y_min": -2.0, "y_max": 2.0, "depth": 1.0,
-                             "n_particles": 1600},
-                    numerics={"B": 4.0, "smoothing": "particle", "threads": 1})
+    sc = _plane(4.0, 1600)
     kept = _run(sc, True, steps=150)
     built = _run(sc, False, steps=150)
     _same(kept, built)
@@ -123,3 +128,25 @@ def test_the_lab_sand_scene_with_kept_lists_equals_one_with_lists_built_every_st
     _same(kept, built)
     assert kept.gate_open and "periodic_sides" in kept.active
     assert kept.nb.skin_builds < 0.5 * kept.steps
+
+
+def test_the_lists_follow_the_particles_when_they_are_re_sorted():
+    """After sort_by_cell permutes the particles (every reorder_every steps), the kept lists
+    name the permuted particles: the pairs the monitor's sums see between two steps are
+    those of lists built afresh at the same positions and supports."""
+    engine.set_threads(1)
+    sc = _plane(2.0, 400)
+    sim = Simulation(sc)
+    permuted = 0
+    for _ in range(2 * sim.reorder_every):
+        before = sim.p.ident.copy()
+        sim.step()
+        if np.array_equal(before, sim.p.ident):
+            continue
+        permuted += 1
+        fresh = engine.Neighbours()
+        fresh.bin(sim.all_particles("x"), sim.all_particles("y"), sim.kernel.support)
+        fresh.build_adaptive(sim.p.n_fluid, sim.kernel.support_factor * sim.all_particles("l"))
+        got = sorted(zip(*(a.tolist() for a in sim.nb.pairs())))
+        assert got == sorted(zip(*(a.tolist() for a in fresh.pairs())))
+    assert permuted >= 1

@@ -125,6 +125,7 @@ class Neighbours:
         self.skin_usable = False
         self.cand = np.zeros(1024, np.int32)
         self._widen = np.ones(0)
+        self._slot_lists = False  # the owned-pair lists sit in the skin's slots (nstart, counts)
         self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
 
     def _grid(self, x, y, support):
@@ -216,6 +217,7 @@ class Neighbours:
         if skin:
             self._skin_lists(nt, sup)
         else:
+            self._slot_lists = False
             self.nstart = self._buffer("nstart", n + 1, np.int32)
             self.counts = self._buffer("counts", max(n, 1), np.int32)
             self.nbr, ntot = self._scan(nt, sup, True, self.nstart, self.counts, self.nbr)
@@ -302,7 +304,7 @@ class Neighbours:
             np.cumsum(slot, out=self.cstart[1:n + 1])
             self.cstart[1:n + 1] += 1
             if self.cstart[n] - 1 > len(self.cand):
-                self.cand = np.zeros(int(1.2 * self.cstart[n]) + 1024, np.int32)
+                self.cand = np.zeros(int(1.05 * self.cstart[n]) + 1024, np.int32)
             self.cand, ntot = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand, presized=True)
             kept = ntot >= 0
         if not kept:
@@ -326,16 +328,31 @@ class Neighbours:
                               self.cs, self.ncx, self.ncy, self.reach, n=self.n)
 
     def _owned_from_candidates(self, nt: int, sup: np.ndarray) -> int:
+        """The owned-pair lists from the candidates into slots sized from the last call's
+        lists (+20 % and 8; a third of the candidates the first time), again with exact
+        slots if one is too short; returns how many lists fell short of their support."""
         n = self.n
-        if len(self.nbr) < len(self.cand):
-            self.nbr = np.zeros(len(self.cand), np.int32)
+        ostart = self._buffer("ostart", n + 1, np.int32)
+        hint = self.counts[:n] if self._slot_lists and len(self.nstart) == n + 1 else self.ccount[:n] // 3
+        slot = (1.2 * hint).astype(np.int64) + 8
         self.counts = self._buffer("counts", max(n, 1), np.int32)
-        short = int(_core.owned_from_candidates(nt, self.x, self.y, sup[:n], self.reach,
-                                                self.cstart[:n], self.ccount[:n], self.cand, self.nbr,
-                                                self.counts[:n], n=n, ncand=len(self.cand), nnbr=len(self.nbr)))
-        self.nstart = self.cstart
+        for _ in range(2):
+            ostart[0] = 1
+            np.cumsum(slot, out=ostart[1:])
+            ostart[1:] += 1
+            if ostart[n] - 1 > len(self.nbr):
+                self.nbr = np.zeros(int(1.05 * ostart[n]) + 1024, np.int32)
+            short, over = _core.owned_from_candidates(nt, self.x, self.y, sup[:n], self.reach, self.cstart[:n],
+                                                      self.ccount[:n], self.cand, ostart, self.nbr,
+                                                      self.counts[:n], n=n, ncand=len(self.cand),
+                                                      nnbr=len(self.nbr))
+            if not over:
+                break
+            slot = self.counts[:n].astype(np.int64)
+        self.nstart = ostart
+        self._slot_lists = True
         self.nt, self.ntot = nt, int(self.counts[:n].sum())
-        return short
+        return int(short)
 
     def forget_skin(self) -> None:
         """The candidate lists no longer describe the particles (replaced or permuted)."""
@@ -365,11 +382,15 @@ class Neighbours:
         self.forget_skin()
 
     def permute_targets(self, order: np.ndarray) -> None:
-        """Keep last build's counts in step with a permutation of the first len(order) particles."""
+        """Keep last build's counts in step with a permutation of the first len(order) particles
+        (and the skin's owned-pair lists and cells: they stay the pairs of the permuted set,
+        for sums between this and the next step, e.g. the monitor's)."""
         k = len(order)
-        if len(self.counts) >= k:
+        if self._slot_lists:
+            self._permute_lists(order)
+        elif len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
-        self.lists_current = False
+        self.lists_current = self._slot_lists
         widen = self._widen
         self.forget_skin()
         if len(widen) >= k:  # the skins learnt and the list lengths go with their particles
@@ -377,6 +398,20 @@ class Neighbours:
             self._widen = widen
             self.ccount[:k] = self.ccount[:k][order]
             self.radius[:k] = self.radius[:k][order]
+
+    def _permute_lists(self, order: np.ndarray) -> None:
+        """The skin's owned-pair lists, strips and cells renumbered for particle i -> the
+        position of i in order (a list keeps its slot; gaps between lists are not read)."""
+        k, n = len(order), self.n
+        new = np.arange(1, n + 1, dtype=np.int32)
+        new[order] = np.arange(1, k + 1, dtype=np.int32)  # one-based: new[old - 1]
+        for a in (self.nstart, self.counts, self.place, self.cell_of):
+            a[:k] = a[:k][order]
+        end = int(self.nstart[:n].max() + self.counts[:n].max()) if n else 0
+        used = self.nbr[:end]
+        ok = (used >= 1) & (used <= n)
+        used[ok] = new[used[ok] - 1]
+        self.cell_members[:] = new[self.cell_members - 1]
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
