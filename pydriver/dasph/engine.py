@@ -299,15 +299,18 @@ class Neighbours:
         if self._skin_n == n:
             # one pass: slots from the last build's counts, scaled by the radii's ratio squared
             # (a list longer than its slot: the two passes below)
-            slot = (1.1 * self.ccount[:n] * (radius / self.radius[:n]) ** 2).astype(np.int64) + 4
+            slot = (1.05 * self.ccount[:n] * (radius / self.radius[:n]) ** 2).astype(np.int64) + 3
             self.cstart[0] = 1
             np.cumsum(slot, out=self.cstart[1:n + 1])
             self.cstart[1:n + 1] += 1
             if self.cstart[n] - 1 > len(self.cand):
+                self.cand = None  # its entries are not needed: freed before the larger one is made
                 self.cand = np.zeros(int(1.05 * self.cstart[n]) + 1024, np.int32)
             self.cand, ntot = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand, presized=True)
             kept = ntot >= 0
         if not kept:
+            if len(self.cand) > 1024:  # counted first: the larger buffer is made after this one is freed
+                self.cand = np.zeros(1024, np.int32)
             self.cand, _ = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand)
         self.radius = self._buffer("skin_radius", n, np.float64)
         self.radius[:] = radius
@@ -334,13 +337,14 @@ class Neighbours:
         n = self.n
         ostart = self._buffer("ostart", n + 1, np.int32)
         hint = self.counts[:n] if self._slot_lists and len(self.nstart) == n + 1 else self.ccount[:n] // 3
-        slot = (1.2 * hint).astype(np.int64) + 8
+        slot = (1.1 * hint).astype(np.int64) + 4
         self.counts = self._buffer("counts", max(n, 1), np.int32)
         for _ in range(2):
             ostart[0] = 1
             np.cumsum(slot, out=ostart[1:])
             ostart[1:] += 1
             if ostart[n] - 1 > len(self.nbr):
+                self.nbr = None  # freed first (the lists are made anew)
                 self.nbr = np.zeros(int(1.05 * ostart[n]) + 1024, np.int32)
             short, over = _core.owned_from_candidates(nt, self.x, self.y, sup[:n], self.reach, self.cstart[:n],
                                                       self.ccount[:n], self.cand, ostart, self.nbr,
