@@ -9,6 +9,11 @@ benchmarks/results/*.json, the ratios printed and the targets judged:
   T2  >= 1.7x from 1 to 2 threads (2-D, N = 1e5 and 1e6)
   T3  cost per particle-step within a factor 1.5 from N = 1e4 to 1e6
   T4  peak resident memory < 1 KB per particle at N = 1e6
+  T5  one smoothing length per particle costs <= 1.5x the global one per 2-D step
+
+and the whole runs (the USGS scene at four times the paper's count, the parametric study)
+are reported from the last `make bench-usgs` (results/usgs.json, with its date): they take
+tens of minutes, so `make bench` does not rerun them.
 
 Writes benchmarks/results/summary.json.  Takes about 5 minutes when the machine
 is quiet (15 at most, waiting included).
@@ -35,11 +40,12 @@ BENCHES = {
     "symmetry": ["bench_symmetry.py"],
     "threads": ["bench_threads.py"],
     "cpu_ratio": ["bench_cpu_ratio.py"],
+    "smoothing_cost": ["bench_smoothing_cost.py"],
 }
 QUICK = {"throughput": ["--quick"], "memory": ["--n", "1e5"], "terms": ["--n", "20000", "--repeats", "2"],
          "runs": ["--repeats", "1", "ritter", "mangeney"], "profile": ["--n", "20000", "--repeats", "3"],
          "symmetry": ["--n", "20000", "--repeats", "3"], "threads": ["--quick", "--budget", "2"],
-         "cpu_ratio": ["--n", "20000", "--repeats", "2"]}
+         "cpu_ratio": ["--n", "20000", "--repeats", "2"], "smoothing_cost": ["--n", "10000"]}
 
 
 def load(name):
@@ -79,6 +85,17 @@ def judge() -> dict:
                        f"fitted exponent t ~ N^{d['exponent_1t']:.3f}")
         out["ratios"] = [{k: r.get(k) for k in ("dims", "N", "ratio_1t", "ratio_2t", "thread_speedup")}
                          for r in rows]
+    for r in (load("smoothing_cost") or {}).get("rows", []):
+        target(f"T5 per-particle smoothing length against the global one, 2-D, N = {r['n']:,}, 1 thread",
+               r["ratio"], "<= 1.5x", r["ratio"] <= 1.5,
+               f"{r['global_ms']:.3g} -> {r['particle_ms']:.3g} ms per step")
+    usgs = load("usgs")
+    if usgs:
+        out["whole_runs"] = {"date": usgs.get("runs_date", usgs.get("date")), "scale": usgs.get("scale"),
+                             "runs": [{k: r.get(k) for k in ("threads", "particles_final", "steps", "wall_s",
+                                                             "particle_steps_per_s", "other_cores")}
+                                      for r in usgs.get("runs", [])],
+                             "study": usgs.get("study", []), "study_date": usgs.get("date")}
     if mem:
         for r in mem["rows"]:
             if r["kind"] == "engine" and r["N"] >= 500_000:
@@ -216,6 +233,15 @@ def main(argv=None):
     say(markdown_table([dict(t, met="met" if t["met"] else "MISSED") for t in verdict["targets"]],
                        [("target", "target", ""), ("measured", "measured", ".3g"), ("goal", "goal", ""),
                         ("met", "", ""), ("detail", "detail", "")]))
+    whole = verdict.get("whole_runs")
+    if whole:
+        say(f"\n== whole runs (the last `make bench-usgs`, not rerun here: USGS x{whole['scale']:g} of "
+            f"{whole['date']}, study of {whole['study_date']})")
+        for r in whole["runs"]:
+            say(f"USGS, {r['threads']} thread(s): {r['wall_s']:.0f} s, {r['particles_final']:,} particles, "
+                f"{r['particle_steps_per_s']:.3g} particle-steps/s (other processes {r['other_cores']:.2f} cores)")
+        for st in whole["study"]:
+            say(f"parametric study, jobs {st['jobs']}: {st['wall_s']:.0f} s ({st['runs']} runs)")
     total = time.perf_counter() - t_all
     say(f"\nall benchmarks: {total:.0f} s")
     write_record("summary", {"quick": args.quick, "benchmarks": log, "total_s": total, **verdict})
