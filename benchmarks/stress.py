@@ -271,8 +271,9 @@ def run_case(case: Case, workdir: Path, samples: int = 40) -> dict:
         for a in (p.x, p.y, p.u, p.v, p.h[:nf]):
             track["nonfinite"] += int(engine._core.count_nonfinite(np.ascontiguousarray(a[:nf]), n=nf))
         # depth floor: a particle's own volume, h >= V W(0, l) with the l of that depth sum
-        # (every kernel term is >= 0)
-        floor = p.vol[:nf] * w0[0] / s.depth_length ** s.dims
+        # (every kernel term is >= 0): each particle's own with per-particle lengths
+        length = p.l[:nf] if s.adaptive else s.depth_length
+        floor = p.vol[:nf] * w0[0] / length ** s.dims
         track["h_below_floor"] += int(np.sum(p.h[:nf] < floor * (1 - 1e-12)))
         track["h_min"] = min(track["h_min"], float(p.h[:nf].min()))
         track["floor_ratio"] = min(track["floor_ratio"], float(np.min(p.h[:nf] / floor)))
