@@ -2,11 +2,13 @@
 (issue 15's target: at most 1.5x), and where the per-particle step spends it.
 
 The 2-D frictionless plane of bench_throughput (bench_common.plane_scene, B = 4) at each N,
-one thread: the step time (minimum over blocks) under `smoothing = 'global'` and
-`'particle'`, and for the per-particle step the time of its three compiled phases (each
-particle's length by Newton on its own depth sum, the owned-pair lists, the pair sums),
-from timers around the driver's calls (their mean per step over the timed blocks; the step
-times are the best block, so the phases can sum to more than the step on a noisy machine).
+one thread, under `smoothing = 'global'` and `'particle'`: the mean step over SUSTAINED
+consecutive steps (what a run pays: the per-particle lists are rebuilt on some steps, every
+few steps on this spreading plane, and a best block of a few steps may hold none; the ratio
+is of these means), the best block beside it, and for the per-particle step the time of its
+compiled phases (the skin's reach, each particle's length by Newton on its own depth sum,
+the owned-pair lists, the pair sums), from timers around the driver's calls (their mean per
+step over the sustained steps).
 
 Writes benchmarks/results/smoothing_cost.json.
 Usage: python benchmarks/bench_smoothing_cost.py [--n 10000 100000]
@@ -23,6 +25,7 @@ from bench_common import best_of, markdown_table, plane_scene, say, steps_for, w
 PHASES = {"skin_ready": "skin: reach of the lists", "particle_lengths": "lengths (Newton on each depth sum)",
           "build_adaptive": "owned-pair lists", "adaptive_pair_sums": "pair sums"}
 ON_NEIGHBOURS = ("skin_ready", "build_adaptive")  # methods of engine.Neighbours, the rest functions of engine
+SUSTAINED = 40  # consecutive steps of the mean
 
 
 def _scene(n: int, smoothing: str):
@@ -56,15 +59,22 @@ def measure(n: int, repeats: int = 3) -> dict:
                     return out
                 setattr(engine.Neighbours if k in ON_NEIGHBOURS else engine, k, timed)
         try:
+            t0 = time.perf_counter()
+            for _ in range(SUSTAINED):
+                sim.step()
+            mean = (time.perf_counter() - t0) / SUSTAINED
+            if smoothing == "particle":
+                row.update({f"{k}_ms": 1e3 * v / SUSTAINED for k, v in spent.items()})
             best, _ = best_of(sim.step, repeats, number)
         finally:
             if smoothing == "particle":
                 for k, fn in originals.items():
                     setattr(engine.Neighbours if k in ON_NEIGHBOURS else engine, k, fn)
-        row[f"{smoothing}_ms"] = 1e3 * best
-        if smoothing == "particle":
-            row.update({f"{k}_ms": 1e3 * v / (repeats * number) for k, v in spent.items()})
+        row[f"{smoothing}_ms"] = 1e3 * mean
+        row[f"{smoothing}_best_ms"] = 1e3 * best
     row["ratio"] = row["particle_ms"] / row["global_ms"]
+    row["ratio_best"] = row["particle_best_ms"] / row["global_best_ms"]
+    row["steps_sustained"] = SUSTAINED
     return row
 
 
@@ -77,8 +87,10 @@ def main(argv=None):
         rows.append(measure(n))
         say(f"2-D N = {n}: global {rows[-1]['global_ms']:.2f} ms, particle {rows[-1]['particle_ms']:.2f} ms "
             f"({rows[-1]['ratio']:.1f}x)")
-    cols = [("n", "N", ","), ("global_ms", "global ms/step", ".2f"), ("particle_ms", "per particle ms/step", ".2f"),
-            ("ratio", "ratio (target <= 1.5)", ".1f")] + [(f"{k}_ms", f"{v} ms", ".1f") for k, v in PHASES.items()]
+    cols = [("n", "N", ","), ("global_ms", f"global ms/step ({SUSTAINED} steps)", ".2f"),
+            ("particle_ms", "per particle ms/step", ".2f"), ("ratio", "ratio (target <= 1.5)", ".1f"),
+            ("global_best_ms", "best block: global", ".2f"), ("particle_best_ms", "per particle", ".2f"),
+            ("ratio_best", "ratio", ".1f")] + [(f"{k}_ms", f"{v} ms", ".1f") for k, v in PHASES.items()]
     say(markdown_table(rows, cols))
     write_record("smoothing_cost", {"rows": rows})
 
