@@ -215,7 +215,8 @@ def test_the_smoothing_default_is_per_particle_in_2d_and_resolved_nml_records_it
     two = scene(2)
     assert two.numerics.smoothing == "particle" and Simulation(two).adaptive
     assert scene(1).numerics.smoothing == "global" and not Simulation(scene(1)).adaptive
-    assert scene(2, integrator="central").numerics.smoothing == "global"
+    with pytest.warns(UserWarning, match="with integrator = 'central' a 2-D scene takes the global length"):
+        assert scene(2, integrator="central").numerics.smoothing == "global"
     assert scene(2, smoothing="global").numerics.smoothing == "global"
     with pytest.warns(UserWarning, match="central update .* gains energy"):
         scene(2, integrator="central", smoothing="particle")

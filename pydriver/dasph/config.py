@@ -713,6 +713,10 @@ def validate(sc: Scene) -> Scene:
     if nm.smoothing is None:
         sc = _replace(sc, "numerics", smoothing=default_smoothing(dims, nm.integrator))
         nm = sc.numerics
+        if dims == 2 and nm.smoothing == "global":  # not the 2-D default: say so (a sweep over integrators)
+            warnings.warn(f"{p}: &numerics smoothing: not given; with integrator = 'central' a 2-D scene takes "
+                          "the global length, not one per particle (which that update makes gain energy)",
+                          stacklevel=2)
     elif nm.smoothing == "particle" and nm.integrator == "central":
         warnings.warn(f"{p}: &numerics smoothing: {CENTRAL_WITH_PARTICLE}", stacklevel=2)
     alpha = artificial_viscosity(sc)
