@@ -572,13 +572,13 @@ class Simulation:
         p = Particles(n_fluid=int(state["p_n_fluid"]), spacing=float(state["p_spacing"]),
                       v_initial=float(state["p_v_initial"]), h_initial=float(state["p_h_initial"]), **arrays)
         sim = cls(sc, p, initialise=False)
-        if state["dims"] != sim.dims:  # past the hand-over: the 2-D phase's terms
-            sim.terms = assemble_terms(sc, sim.bed, int(state["dims"]))
+        if state["dims"] != sim.dims:  # past the hand-over: the 2-D phase's terms and set-up
+            # (its dimension and B first: the set-up gives the ghosts B (V/h)^(1/D) of the phase)
+            sim.dims, sim.B = int(state["dims"]), float(state["B"])
+            sim.terms = assemble_terms(sc, sim.bed, sim.dims)
             sim.replace_particles(p)
         for k in cls._SCALARS:
             setattr(sim, k, state[k])
-        if sim.adaptive:  # the set-up above gave the ghosts the first phase's lengths; they keep their own
-            sim.p.l[:] = state["p_l"]
         sim.kernel = engine.Kernel(sc.numerics.kernel, sim.dims, float(state["hs"]))
         sim.active = list(state["active"])
         for t in sim.terms:
