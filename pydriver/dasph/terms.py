@@ -300,10 +300,8 @@ class ArtificialViscosity(Term):
         h[:n] = p.h[:n]
         c[:nf] = sim.wave_speed()
         c[nf:n] = np.sqrt(np.maximum(self.gn_ghost * p.h[nf:n], 0.0))
-        for t in sim._hooks["copies"]:  # periodic copies: their source's depth and wave speed
-            src = np.abs(t.src[: m - n]) - 1
-            h[n:m] = h[src]
-            c[n:m] = c[src]
+        sim.copy_values(h)  # periodic copies: their source's depth and wave speed
+        sim.copy_values(c)
         u, v, vol = sim.all_particles("u"), sim.all_particles("v"), sim.all_particles("vol")
         if sim.adaptive:  # the pair-symmetric form over the lists by the larger support
             engine.adaptive_artificial_viscosity(sim.nb, u, v, vol, sim.all_particles("l"), h, c, sim.kernel,
