@@ -235,17 +235,13 @@ class Neighbours:
         when too small); returns (out, number of entries).  presized: one pass into the
         slots of start (and out) given; returns (out, -1) if a list is longer than its slot."""
         n = self.n
-        if presized:
-            needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
-                                                         self.ncx, self.ncy, self.cell_start, self.cell_members,
-                                                         radius[:n], int(owned_only), 1, start, out, counts[:n],
-                                                         n=n, cap=len(out))
-            return out, (-1 if needed else int(ntot))
         while True:
             needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
                                                          self.ncx, self.ncy, self.cell_start, self.cell_members,
-                                                         radius[:n], int(owned_only), 0, start, out, counts[:n],
-                                                         n=n, cap=len(out))
+                                                         radius[:n], int(owned_only), int(presized), start, out,
+                                                         counts[:n], n=n, cap=len(out))
+            if presized:  # needed: the number of lists longer than their slot
+                return out, (-1 if needed else int(ntot))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
             if needed <= len(out):
@@ -357,6 +353,13 @@ class Neighbours:
         self._slot_lists = True
         self.nt, self.ntot = nt, int(self.counts[:n].sum())
         return int(short)
+
+    def owned_list_args(self) -> dict:
+        """The owned-pair lists and strips of build_adaptive, as the adaptive sums take them."""
+        n = self.n
+        return {"nstart": self.nstart[:n], "counts": self.counts[:n], "nbr": self.nbr, "ncap": len(self.nbr),
+                "nstrip": self.nstrip, "strip_first": self.strip_first[: self.nstrip + 1],
+                "strip_members": self.cell_members}
 
     def forget_skin(self) -> None:
         """The candidate lists no longer describe the particles (replaced or permuted)."""
@@ -589,9 +592,7 @@ def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, 
                              dhdx=dhdx[:nt], dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0],
                              lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
                              nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1,
-                             nstart=nb.nstart[: nb.n], counts=nb.counts[: nb.n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
-                             strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
-                             **kern.shape_args())
+                             **nb.owned_list_args(), **kern.shape_args())
 
 
 def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel, ax, ay, nt: int,
@@ -602,9 +603,7 @@ def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel
     adaptive_smoothing::adaptive_pressure_sums."""
     _core.adaptive_pressure_sums(nt=nt, nown=nown, n=nb.n, x=nb.x, y=nb.y, vol=vol, l=l, omega=omega,
                                  pxx=pressure[0], pxy=pressure[1], pyy=pressure[2], ax=ax[:nt], ay=ay[:nt],
-                                 nstart=nb.nstart[: nb.n], counts=nb.counts[: nb.n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
-                                 strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
-                                 **kern.shape_args())
+                                 **nb.owned_list_args(), **kern.shape_args())
 
 
 def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kernel, alpha: float, eps: float, ax,
@@ -618,9 +617,7 @@ def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kern
     n = nb.n
     _core.adaptive_artificial_viscosity(nt=nt, n=n, x=nb.x, y=nb.y, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], h=h[:n],
                                         c=c[:n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt],
-                                        nstart=nb.nstart[:n], counts=nb.counts[:n], nbr=nb.nbr, ncap=len(nb.nbr), nstrip=nb.nstrip,
-                                        strip_first=nb.strip_first[: nb.nstrip + 1], strip_members=nb.cell_members,
-                                        **kern.shape_args())
+                                        **nb.owned_list_args(), **kern.shape_args())
 
 
 def adaptive_point_sums(px, py, nb: Neighbours, vals: np.ndarray, kern: Kernel, jmax: int | None = None):
