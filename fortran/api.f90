@@ -31,6 +31,15 @@ subroutine cells_per_support_value(c)
   c = cells_per_support
 end subroutine cells_per_support_value
 
+subroutine columns_per_cell_value(c)
+  ! The columns each cell is cut into (build_cells): column_start holds c ncx ncy + 1 entries.
+  use, intrinsic :: iso_c_binding, only: c_int
+  use binning, only: columns_per_cell
+  implicit none
+  integer(c_int), intent(out) :: c
+  c = columns_per_cell
+end subroutine columns_per_cell_value
+
 subroutine min_pair_work_value(w)
   ! Owned pairs below which the neighbour search and the pair sums run on one thread.
   use, intrinsic :: iso_c_binding, only: c_int
@@ -40,15 +49,18 @@ subroutine min_pair_work_value(w)
   w = min_pair_work
 end subroutine min_pair_work_value
 
-subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
+subroutine build_cells(n, ncol, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, column_start, cell_members, &
+                       xs, ys, place)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use binning, only: build_cells_impl => build_cells
+  use binning, only: build_cells_impl => build_cells, columns_per_cell
   implicit none
-  integer(c_int), intent(in) :: n, ncx, ncy
+  integer(c_int), intent(in) :: n, ncol, ncx, ncy
   real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs
-  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), cell_members(n), place(n)
+  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), column_start(ncol), cell_members(n)
+  integer(c_int), intent(inout) :: place(n)
   real(c_double), intent(inout) :: xs(n), ys(n)
-  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
+  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, columns_per_cell, cell_of, cell_start, column_start, &
+                        cell_members, xs, ys, place)
 end subroutine build_cells
 
 subroutine neighbour_list(nl, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
@@ -79,20 +91,20 @@ end subroutine build_strips
 
 ! The pair sums straight from the cells (no neighbour list): nt targets among the n binned
 ! particles; status -2 when the cells are too small for the support.
-subroutine pair_sums(nt, n, ncell, nstrip, nts, ntl, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
-                     cell_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
+subroutine pair_sums(nt, n, ncol, nstrip, nts, ntl, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                     column_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: pair_sums_impl => pair_sums
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncell, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
+  integer(c_int), intent(in) :: nt, n, ncol, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
   real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), hs
-  integer(c_int), intent(in) :: cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
   integer(c_int), intent(out) :: status
-  call pair_sums_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
+  call pair_sums_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, &
                       make_kernel(family, dims, hs), nstrip, strip_first, with_velocity /= 0, &
                       with_viscous /= 0, nts, ntl, h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
 end subroutine pair_sums
@@ -629,8 +641,8 @@ subroutine min_crossing_time(n, l, u, v, kx, ky, gn, h, tmin)
   tmin = crossing_impl(n, l, u, v, kx, ky, gn, h)
 end subroutine min_crossing_time
 
-subroutine add_artificial_viscosity(nt, n, ncell, nstrip, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
-                                    cell_start, u, v, vol, h, c, family, dims, hs, strip_first, alpha, eps, &
+subroutine add_artificial_viscosity(nt, n, ncol, nstrip, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                                    column_start, u, v, vol, h, c, family, dims, hs, strip_first, alpha, eps, &
                                     ax, ay, status)
   ! Monaghan-type artificial viscosity of the approaching pairs, added to ax, ay of the nt
   ! targets, straight from the cells as pair_sums (kernel_sums::artificial_viscosity_sums).
@@ -638,11 +650,11 @@ subroutine add_artificial_viscosity(nt, n, ncell, nstrip, xs, ys, cell_members, 
   use kernels, only: make_kernel
   use kernel_sums, only: av_impl => artificial_viscosity_sums
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncell, nstrip, ncx, ncy, family, dims
+  integer(c_int), intent(in) :: nt, n, ncol, nstrip, ncx, ncy, family, dims
   real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), h(n), c(n), hs, alpha, eps
-  integer(c_int), intent(in) :: cell_members(n), cell_start(ncell), strip_first(nstrip + 1)
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
   integer(c_int), intent(out) :: status
-  call av_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, h, c, &
+  call av_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, h, c, &
                make_kernel(family, dims, hs), nstrip, strip_first, alpha, eps, ax, ay, status)
 end subroutine add_artificial_viscosity

@@ -3,7 +3,7 @@
 !>
 !> Particles are binned on a regular grid of `ncx * ncy` cells (ncy = 1 in 1-D,
 !> where every y is zero).  `cell_start(c) .. cell_start(c+1)-1` indexes the
-!> particles of cell c in `cell_members`, each cell's in ascending index; `xs, ys`
+!> particles of cell c in `cell_members`, each cell's by column, then index; `xs, ys`
 !> hold the coordinates in that order (so that the distance tests read memory
 !> contiguously) and `place(i)` is particle i's position in it.  Cells of one grid row
 !> are consecutive, so the cells searched in one row are one contiguous range.
@@ -30,47 +30,63 @@ module binning
   integer, parameter, public :: cells_per_support = 3
   !> most contiguous ranges of cell order a search visits (one per row of the block)
   integer, parameter, public :: max_ranges = 2 * cells_per_support + 1
+  !> columns per cell (build_cells): the pair sums' rows clipped to a quarter cell
+  integer, parameter, public :: columns_per_cell = 4
 
 contains
 
   !> Cell of each particle, the cell-ordered particle list (counting sort, O(N)), the
-  !> coordinates in that order and each particle's place in it.
-  subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, cell_members, xs, ys, place)
-    integer(ip), intent(in) :: n, ncx, ncy
+  !> coordinates in that order and each particle's place in it.  Each cell is cut into nsub
+  !> columns (nsub a power of two, so that a column index is the cell index's to the bit):
+  !> the particles are sorted by column, each column's in ascending index, and
+  !> column_start(k) .. column_start(k+1)-1 are column k's (k = jx + nsub ncx iy + 1, jx
+  !> from nsub ix to nsub ix + nsub - 1).  A cell's columns are consecutive, so
+  !> cell_start(c) = column_start(nsub (c - 1) + 1) and every cell is still one range; the
+  !> pair sums clip each row of their search to columns (kernel_sums::sweep_cells).
+  subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, nsub, cell_of, cell_start, column_start, &
+                         cell_members, xs, ys, place)
+    integer(ip), intent(in) :: n, ncx, ncy, nsub
     real(dp), intent(in) :: x(n), y(n), xmin, ymin, cs
     integer(ip), intent(out) :: cell_of(n)
-    integer(ip), intent(out) :: cell_start(ncx * ncy + 1)
+    integer(ip), intent(out) :: cell_start(ncx * ncy + 1), column_start(nsub * ncx * ncy + 1)
     integer(ip), intent(out) :: cell_members(n), place(n)
     real(dp), intent(out) :: xs(n), ys(n)
-    integer(ip) :: i, c, ix, iy, ncell
-    real(dp) :: inv_cs
+    integer(ip) :: i, c, k, ix, iy, jx, ncell, ncol
+    real(dp) :: inv_cs, fx
 
     ncell = ncx * ncy
+    ncol = nsub * ncell
     inv_cs = 1.0_dp / cs
-    cell_start = 0
+    column_start = 0
     do i = 1, n
-      ix = min(max(int((x(i) - xmin) * inv_cs), 0), ncx - 1)
+      fx = (x(i) - xmin) * inv_cs
+      ix = min(max(int(fx), 0), ncx - 1)
       iy = min(max(int((y(i) - ymin) * inv_cs), 0), ncy - 1)
-      c = ix + ncx * iy + 1
-      cell_of(i) = c
-      cell_start(c + 1) = cell_start(c + 1) + 1
+      jx = min(max(int(fx * nsub), nsub * ix), nsub * ix + nsub - 1)
+      cell_of(i) = ix + ncx * iy + 1
+      k = jx + nsub * ncx * iy + 1
+      place(i) = k  ! the column, until the fill below
+      column_start(k + 1) = column_start(k + 1) + 1
     end do
-    cell_start(1) = 1
-    do c = 1, ncell
-      cell_start(c + 1) = cell_start(c + 1) + cell_start(c)
+    column_start(1) = 1
+    do k = 1, ncol
+      column_start(k + 1) = column_start(k + 1) + column_start(k)
     end do
-    ! Fill in particle order so each cell lists its particles in ascending index
-    ! (cell_start(c) is the fill pointer meanwhile: one array less).
+    ! Fill in particle order so each column lists its particles in ascending index
+    ! (column_start(k) is the fill pointer meanwhile: one array less).
     do i = 1, n
-      c = cell_of(i)
-      place(i) = cell_start(c)
-      cell_start(c) = cell_start(c) + 1
+      k = place(i)
+      place(i) = column_start(k)
+      column_start(k) = column_start(k) + 1
     end do
-    ! cell_start(c) is now the start of cell c + 1: shift back
-    do c = ncell, 2, -1
-      cell_start(c) = cell_start(c - 1)
+    ! column_start(k) is now the start of column k + 1: shift back
+    do k = ncol, 2, -1
+      column_start(k) = column_start(k - 1)
     end do
-    cell_start(1) = 1
+    column_start(1) = 1
+    do c = 1, ncell + 1
+      cell_start(c) = column_start(nsub * (c - 1) + 1)
+    end do
     do i = 1, n
       cell_members(place(i)) = i
       xs(place(i)) = x(i)

@@ -12,12 +12,13 @@
     integer(lp), dimension(2 * cells_per_support + 2) :: pa, pb
     real(dp) :: fx, fy, half
     ! added before truncating to an integer, so that int() rounds down (fx - half > -shift)
-    integer(ip), parameter :: shift = cells_per_support + 2
-    real(dp) :: dx, dy, r2, rr, w, f, va, vb, vm, du, dv, xa, ya, ua, wa, da, ca, vr, pij
+    integer(ip), parameter :: shift = cells_per_support + 2, shift_col = columns_per_cell * shift
+    real(dp) :: beyond2, dx, dy, r2, rr, w, f, va, vb, vm, du, dv, xa, ya, ua, wa, da, ca, vr, pij
     logical :: live
     ! t's sums, one partial sum per lane
     real(dp), dimension(lanes) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy
 
+    beyond2 = 4.0_dp * kern%support**2
     do colour = 1, 2
       !$omp parallel do schedule(dynamic) if(work >= min_pair_work) &
       !$omp private(ix, iy, d, bin, jx0, jx1, fx, fy, half, send, off) &
@@ -45,10 +46,13 @@
           do d = 0, min(reach, ncy - 1 - iy)
             half = disc_half(d, bin)
             if (half < 0.0_dp) exit
-            jx0 = max(int(fx - half + shift) - shift, ix - reach, 0)
-            jx1 = min(int(fx + half + shift) - shift, ix + reach, ncx - 1)
-            k1 = max(cell_start(jx0 + ncx * (iy + d) + 1), t + 1)
-            kend = cell_start(jx1 + ncx * (iy + d) + 2) - 1
+            ! in columns (a quarter cell: build_cells) of the row's cells
+            jx0 = max(int((fx - half) * columns_per_cell + shift_col) - shift_col, &
+                      columns_per_cell * (ix - reach), 0)
+            jx1 = min(int((fx + half) * columns_per_cell + shift_col) - shift_col, &
+                      columns_per_cell * (ix + reach + 1) - 1, columns_per_cell * ncx - 1)
+            k1 = max(column_start(jx0 + columns_per_cell * ncx * (iy + d) + 1), t + 1)
+            kend = column_start(jx1 + columns_per_cell * ncx * (iy + d) + 2) - 1
             if (k1 > kend) cycle
             if (k1 < send) then
               nr = nr + 1
@@ -80,23 +84,25 @@
             ! or its padding, weigh zero and write back what they read (a scalar
             ! remainder loop took half the time of the sweep over lists of about 24
             ! entries).  Candidates at r >= support weigh exactly zero in every kernel,
-            ! so they change no sum.
+            ! so they change no sum; the lanes past the row are put there (beyond2).
+            ! t's own volume is masked too: without that select gcc kept the loop's
+            ! stores out of registers (2.5 times slower).
             do k0 = pa(r), pb(r), lanes
             !$omp simd private(k, live, vb, vm, dx, dy, r2, rr, w, f, du, dv, vr, pij)
             do j = 1, lanes
               k = k0 + j - 1
               live = k <= pb(r)
               vb = vc(k)
-              vb = merge(vb, 0.0_dp, live)
               vm = merge(va, 0.0_dp, live)
               dx = xa - xc(k)
               dy = ya - yc(k)
-              r2 = dx * dx + dy * dy
+              r2 = dx * dx + dy * dy + merge(0.0_dp, beyond2, live)
               rr = sqrt(r2)
               if (polynomial) then
                 ! neither waits for the square root but f's last product
-                w = poly6_weight_sq(kern, r2)
-                f = spiky_factor_sq(kern, rr, r2)
+                ! without their constants, which multiply the sums once (kernel_scales)
+                w = poly6_shape_sq(kern, r2)
+                f = spiky_shape_sq(kern, rr, r2)
               else
                 w = depth_weight(kern, rr)
                 f = gradient_factor(kern, rr)
@@ -135,7 +141,7 @@
               end if
               if (viscous) then
                 if (polynomial) then
-                  w = viscosity_laplacian(kern, rr)
+                  w = viscosity_shape(kern, rr)
                 else
                   w = laplacian_weight(kern, rr)
                 end if

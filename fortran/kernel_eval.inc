@@ -34,8 +34,17 @@
     real(dp), intent(in) :: r2
     real(dp) :: w
 
-    w = k%cw * (1.0_dp - min(r2 * k%inv_hs * k%inv_hs, 1.0_dp))**3
+    w = k%cw * poly6_shape_sq(k, r2)
   end function poly6_weight_sq
+
+  !> The poly6 weight without its constant, W / cw (a sweep multiplies its sums by cw once).
+  pure elemental function poly6_shape_sq(k, r2) result(w)
+    type(kernel_t), intent(in) :: k
+    real(dp), intent(in) :: r2
+    real(dp) :: w
+
+    w = (1.0_dp - min(r2 * k%inv_hs2, 1.0_dp))**3
+  end function poly6_shape_sq
 
   pure elemental function gaussian_weight_sq(k, r2) result(w)
     type(kernel_t), intent(in) :: k
@@ -79,12 +88,21 @@
   pure elemental function spiky_factor_sq(k, r, r2) result(f)
     type(kernel_t), intent(in) :: k
     real(dp), intent(in) :: r, r2
+    real(dp) :: f
+
+    f = k%cg * spiky_shape_sq(k, r, r2)
+  end function spiky_factor_sq
+
+  !> spiky_factor_sq without its constant, divided by cg.
+  pure elemental function spiky_shape_sq(k, r, r2) result(f)
+    type(kernel_t), intent(in) :: k
+    real(dp), intent(in) :: r, r2
     real(dp) :: f, q, inv_r2
 
     inv_r2 = 1.0_dp / max(r2, (1.0e-30_dp * k%hs)**2)
     q = min(r * k%inv_hs, 1.0_dp)
-    f = k%cg * (1.0_dp - q)**2 * (r * inv_r2)
-  end function spiky_factor_sq
+    f = (1.0_dp - q)**2 * (r * inv_r2)
+  end function spiky_shape_sq
 
   !> Laplacian of the viscous kernel (1/m^3 in 1-D, 1/m^4 in 2-D).
   pure elemental function laplacian_weight(k, r) result(w)
@@ -106,5 +124,14 @@
     real(dp), intent(in) :: r
     real(dp) :: w
 
-    w = k%cl * (1.0_dp - min(r * k%inv_hs, 1.0_dp))
+    w = k%cl * viscosity_shape(k, r)
   end function viscosity_laplacian
+
+  !> viscosity_laplacian without its constant, divided by cl.
+  pure elemental function viscosity_shape(k, r) result(w)
+    type(kernel_t), intent(in) :: k
+    real(dp), intent(in) :: r
+    real(dp) :: w
+
+    w = 1.0_dp - min(r * k%inv_hs, 1.0_dp)
+  end function viscosity_shape

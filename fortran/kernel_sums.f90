@@ -17,7 +17,7 @@ module kernel_sums
   use dasph_kinds, only: dp, ip, lp
   use parallel_thresholds, only: min_pair_targets, min_pair_work, min_pointwise
   use kernels, only: kernel_t, KERNEL_GAUSSIAN
-  use binning, only: stencil_ranges, max_ranges, cells_per_support
+  use binning, only: stencil_ranges, max_ranges, cells_per_support, columns_per_cell
   implicit none
   private
   public :: pair_sums, artificial_viscosity_sums, velocity_gradient_from_sums, add_viscous_acceleration
@@ -62,20 +62,21 @@ contains
   !> and -V_i (U_j - U_i) lap W_ij in L.
   !> The sums come straight from the cells, with no neighbour list: every particle t, in
   !> cell order, takes the candidates after it in the rows of its searched block (the
-  !> owned half of binning::stencil_ranges' block, each row clipped to the support's
-  !> disc around t), each pair once, added to both.  Copies of the positions, volumes and
+  !> owned half of binning::stencil_ranges' block, each row clipped to the columns
+  !> (binning::build_cells, a quarter cell) the support's disc around t reaches in it),
+  !> each pair once, added to both.  Copies of the positions, volumes and
   !> velocities in cell order make each row a contiguous range, so the candidate loop
   !> runs as SIMD lanes with plain loads and stores (measured against the sweep over
   !> owned-pair lists it replaced, whose gathers and scatters cost as much as the
   !> arithmetic: search + sums 18.4 -> 9-10 ms at 1e5 in 2-D); candidates beyond the
   !> support weigh exactly zero.  status = -2 when the cells are smaller than
   !> support / cells_per_support (the block would not fit the ranges), else 0.
-  subroutine pair_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, &
+  subroutine pair_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, &
                        u, v, vol, kern, nstrip, strip_first, with_velocity, with_viscous, nts, ntl, &
                        h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip, nts, ntl
     real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n)
-    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: cell_members(n), column_start(columns_per_cell * ncx * ncy + 1)
     integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous
@@ -83,23 +84,26 @@ contains
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip), intent(out) :: status
     integer(ip) :: i, p
-    real(dp) :: none(1)
+    real(dp) :: none(1), sw, sg, sl
 
-    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, kern, &
+    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, kern, &
                      nstrip, strip_first, with_velocity, with_viscous, .false., 1, none, none, 0.0_dp, 0.0_dp, &
                      status)
     if (status /= 0 .or. n == 0) return
+    sw = kernel_scales(kern, 1)
+    sg = kernel_scales(kern, 2)
+    sl = kernel_scales(kern, 3)
     !$omp parallel do schedule(static) if(nt >= min_pointwise) private(p)
     do i = 1, nt
       p = placed(i)
-      h(i) = hc(p)
-      dhdx(i) = gxc(p)
-      dhdy(i) = gyc(p)
+      h(i) = sw * hc(p)
+      dhdx(i) = sg * gxc(p)
+      dhdy(i) = sg * gyc(p)
       if (with_velocity) then
-        gxx(i) = sxxc(p); gxy(i) = sxyc(p); gyx(i) = syxc(p); gyy(i) = syyc(p)
+        gxx(i) = sg * sxxc(p); gxy(i) = sg * sxyc(p); gyx(i) = sg * syxc(p); gyy(i) = sg * syyc(p)
       end if
       if (with_viscous) then
-        lu(i) = luc(p); lv(i) = lvc(p)
+        lu(i) = sl * luc(p); lv(i) = sl * lvc(p)
       end if
     end do
     !$omp end parallel do
@@ -117,37 +121,60 @@ contains
   !> for pair_sums.  (docs/physics.md, Shock capturing; the lists it was summed over
   !> before cost a search every step.)
   subroutine artificial_viscosity_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
-                                       cell_start, u, v, vol, depth, wave, kern, nstrip, strip_first, alpha, &
+                                       column_start, u, v, vol, depth, wave, kern, nstrip, strip_first, alpha, &
                                        eps, ax, ay, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, nstrip
     real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), depth(n), wave(n), alpha, eps
-    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: cell_members(n), column_start(columns_per_cell * ncx * ncy + 1)
     integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip), intent(out) :: status
     integer(ip) :: i
+    real(dp) :: sg
 
-    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, kern, &
+    call sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, kern, &
                      nstrip, strip_first, .false., .false., .true., n, depth, wave, alpha, eps, status)
     if (status /= 0 .or. n == 0) return
+    sg = kernel_scales(kern, 2)
     !$omp parallel do schedule(static) if(nt >= min_pointwise)
     do i = 1, nt
-      ax(i) = ax(i) + axc(placed(i))
-      ay(i) = ay(i) + ayc(placed(i))
+      ax(i) = ax(i) + sg * axc(placed(i))
+      ay(i) = ay(i) + sg * ayc(placed(i))
     end do
     !$omp end parallel do
   end subroutine artificial_viscosity_sums
 
+  !> The constant the sweep leaves out of its kernels (which = 1: the depth's, 2: the
+  !> gradient's, 3: the Laplacian's), multiplied into its sums once: the polynomial
+  !> family's cw, cg, cl (one product less per pair each), 1 for the Gaussian, whose scalar
+  !> sweep evaluates the whole kernels.
+  pure function kernel_scales(kern, which) result(c)
+    type(kernel_t), intent(in) :: kern
+    integer, intent(in) :: which
+    real(dp) :: c
+
+    c = 1.0_dp
+    if (kern%family == KERNEL_GAUSSIAN) return
+    select case (which)
+    case (1)
+      c = kern%cw
+    case (2)
+      c = kern%cg
+    case default
+      c = kern%cl
+    end select
+  end function kernel_scales
+
   !> The sweep of pair_sums (the depth, its gradient and the velocity and viscous sums
   !> asked for) or, with shock, of artificial_viscosity_sums (the depths and wave speeds of
   !> nd = n particles given), its results left in the work arrays in cell order.
-  subroutine sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, cell_start, u, v, vol, &
+  subroutine sweep_cells(n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, &
                          kern, nstrip, strip_first, with_velocity, with_viscous, shock, nd, depth, wave, alpha, &
                          eps, status)
     integer(ip), intent(in) :: n, ncx, ncy, nstrip, nd
     real(dp), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), depth(nd), wave(nd), alpha, eps
-    integer(ip), intent(in) :: cell_members(n), cell_start(ncx * ncy + 1)
+    integer(ip), intent(in) :: cell_members(n), column_start(columns_per_cell * ncx * ncy + 1)
     integer(ip), intent(in) :: strip_first(nstrip + 1)
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous, shock
@@ -209,7 +236,7 @@ contains
     if (with_viscous) then
       call reserve(luc, m, 12); call reserve(lvc, m, 13)
     end if
-    w0 = depth_weight(kern, 0.0_dp)
+    w0 = depth_weight(kern, 0.0_dp) / kernel_scales(kern, 1)  ! the self term, scaled as the sweep's
     ! strip s's particles at k + (s - 1) pad, its padding after them
     !$omp parallel do schedule(static) if(n >= min_pointwise) private(k, b, p)
     do s = 1, nstrip

@@ -36,6 +36,7 @@ module kernels
     real(dp) :: hs = 1.0_dp        !< smoothing length l (m)
     real(dp) :: support = 1.0_dp   !< radius beyond which every kernel is zero (m)
     real(dp) :: inv_hs = 1.0_dp
+    real(dp) :: inv_hs2 = 1.0_dp   !< 1/l^2 (the poly6 weight from r^2: one product per pair)
     real(dp) :: cw = 0.0_dp        !< depth kernel constant
     real(dp) :: cg = 0.0_dp        !< gradient kernel constant
     real(dp) :: cl = 0.0_dp        !< Laplacian kernel constant
@@ -55,6 +56,7 @@ contains
     k%dims = dims
     k%hs = hs
     k%inv_hs = 1.0_dp / hs
+    k%inv_hs2 = k%inv_hs * k%inv_hs
     select case (family)
     case (KERNEL_GAUSSIAN)
       a = 0.5_dp * hs

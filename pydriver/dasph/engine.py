@@ -84,6 +84,7 @@ class Kernel:
 
 
 CELLS_PER_SUPPORT = int(_core.cells_per_support_value())  # binning::cells_per_support
+COLUMNS_PER_CELL = int(_core.columns_per_cell_value())    # binning::columns_per_cell
 
 
 def cell_side(support: float) -> float:
@@ -111,6 +112,7 @@ class Neighbours:
         self.place = np.zeros(0, np.int32)
         self.xs, self.ys = np.zeros(0), np.zeros(0)  # coordinates in cell order
         self.cell_start_buf = np.zeros(0, np.int32)
+        self.column_start_buf = np.zeros(0, np.int32)
         self.nstart = np.zeros(1, np.int32)
         self.counts = np.full(1, -1, np.int32)
         self.strip_first = np.zeros(2, np.int32)   # strips for the pair sums
@@ -152,9 +154,11 @@ class Neighbours:
         ncell = self.ncx * self.ncy
         if len(self.cell_start_buf) < ncell + 1:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
+            self.column_start_buf = np.zeros(COLUMNS_PER_CELL * (len(self.cell_start_buf) - 1) + 1, np.int32)
         self.cell_start = self.cell_start_buf[: ncell + 1]
-        _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy,
-                          self.cell_of, self.cell_start, self.cell_members, self.xs, self.ys, self.place, n=n)
+        self.column_start = self.column_start_buf[: COLUMNS_PER_CELL * ncell + 1]
+        _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy, self.cell_of, self.cell_start,
+                          self.column_start, self.cell_members, self.xs, self.ys, self.place, n=n)
         self.x, self.y, self.n, self.support = x, y, n, support
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
@@ -484,9 +488,9 @@ def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, veloci
         u=u, v=v, vol=vol, h=h[:nt], dhdx=dhdx[:nt], dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3],
         lu=lap[0], lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
         nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1, nt=nt,
-        ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
+        ncol=len(nb.column_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
         xs=nb.xs, ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy,
-        cell_start=nb.cell_start, cell_members=nb.cell_members, n=nb.n, **kern.args())
+        column_start=nb.column_start, cell_members=nb.cell_members, n=nb.n, **kern.args())
     if status == -2:
         raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
 
@@ -543,8 +547,8 @@ def artificial_viscosity(nb: Neighbours, u, v, vol, h, c, kern: Kernel, alpha: f
         raise ValueError(f"the cells were binned for {nb.nt} targets, {nt} requested")
     status = _core.add_artificial_viscosity(
         u=u, v=v, vol=vol, h=h[: nb.n], c=c[: nb.n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt], nt=nt,
-        ncell=len(nb.cell_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1], xs=nb.xs, ys=nb.ys,
-        xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, cell_start=nb.cell_start,
+        ncol=len(nb.column_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1], xs=nb.xs,
+        ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, column_start=nb.column_start,
         cell_members=nb.cell_members, n=nb.n, **kern.args())
     if status == -2:
         raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
