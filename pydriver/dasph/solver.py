@@ -124,7 +124,10 @@ class Simulation:
         self.n_all = n
         self.ax, self.ay, self.gn = np.zeros(nf), np.zeros(nf), np.zeros(nf)
         self.sin_t, self.cos_t = np.zeros(nf), np.zeros(nf)
-        self.backup = {k: np.zeros(nf) for k in ("x", "y", "u", "v", "kx", "ky")}
+        # what a rejected step restores: the motion, and what the terms evolve in a step
+        evolved = [k for t in self.terms for k in t.evolves]
+        self.backup = {k: np.zeros(nf) for k in dict.fromkeys(["x", "y", "u", "v", *evolved])}
+        self._ghost_volumes = np.zeros(n - nf)
         self.u_old, self.v_old = np.zeros(nf), np.zeros(nf)
         for t in self.terms:
             t.setup(self)
@@ -366,7 +369,7 @@ class Simulation:
         p, nf = self.p, self.p.n_fluid
         for k, buf in self.backup.items():
             buf[:] = getattr(p, k)[:nf]
-        self._ghost_volumes = p.vol[nf:].copy()
+        self._ghost_volumes[:] = p.vol[nf:]
 
     def _restore(self):
         p, nf = self.p, self.p.n_fluid

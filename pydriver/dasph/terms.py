@@ -37,6 +37,7 @@ class Term:
     name = "term"
     hooks = ()
     per_particle = ()  # attributes holding arrays (or tuples of arrays) over the fluid particles
+    evolves = ()  # particle arrays besides x, y, u, v that the term changes within a step
 
     def setup(self, sim):
         """Allocate what the term needs (called again when the particle set changes)."""
@@ -97,6 +98,7 @@ class EarthPressure(PressureGradient):
 
     hooks = ("prepare", "drive")
     per_particle = ("dhdx", "dhdy", "grad", "tan_b")
+    evolves = ("kx", "ky")
 
     def velocity_buffers(self):
         """Where the solver's sweep puts the raw velocity-gradient sums (finished in prepare)."""
