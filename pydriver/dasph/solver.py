@@ -380,10 +380,9 @@ class Simulation:
             self.kernel.hs = self.l_measured
             self._accelerations(0.0, begin=False)
 
-    def _finite(self) -> bool:
+    def _finite(self, names=("x", "y", "u", "v")) -> bool:
         p, nf = self.p, self.p.n_fluid
-        return all(engine._core.count_nonfinite(getattr(p, k)[:nf], n=nf) == 0
-                   for k in ("x", "y", "u", "v"))
+        return all(engine._core.count_nonfinite(getattr(p, k)[:nf], n=nf) == 0 for k in names)
 
     def _accelerations(self, dt_k, begin=True):
         """Everything the kicks need at the current positions: depths and sums, bed state,
@@ -422,7 +421,9 @@ class Simulation:
         for t in self._hooks["after_move"]:
             t.after_move(self)
 
-    def _advance(self, dt):
+    def _advance(self, dt) -> bool:
+        """One step of dt from the saved state; False if it made a position or velocity
+        non-finite (the step is then retried)."""
         p, nf = self.p, self.p.n_fluid
         if self.integrator == "leapfrog":
             # kick-drift-kick: the accelerations at the new positions close this step and
@@ -430,12 +431,12 @@ class Simulation:
             self._kick(0.5 * dt)
             engine._core.drift_positions(dt, p.u[:nf], p.v[:nf], p.x[:nf], p.y[:nf], n=nf)
             self._after_move()
-            if not self._finite():  # no evaluation at non-finite positions: the step is retried
-                return
+            if not self._finite():  # no evaluation at non-finite positions
+                return False
             self.kernel.hs = self._predicted_length(dt)
             self._accelerations(dt)
             self._kick(0.5 * dt)
-            return
+            return self._finite(("u", "v"))  # the positions have not moved since
         engine._core.set_gravity(self.g, self.sin_t, self.ax, self.ay, n=nf)
         for t in self._hooks["drive"]:
             t.drive(self, dt)
@@ -449,6 +450,7 @@ class Simulation:
             engine._core.advance_positions(dt, self.u_old, self.v_old, p.u[:nf], p.v[:nf],
                                            p.x[:nf], p.y[:nf], n=nf)
         self._after_move()
+        return self._finite()
 
     def step(self, dt_cap: float = math.inf) -> float:
         """One time step, at most dt_cap long; returns the step taken."""
@@ -470,8 +472,7 @@ class Simulation:
                 t.prepare(self)
         self._save()
         while True:
-            self._advance(dt)
-            if self._finite():
+            if self._advance(dt):
                 break
             self._restore()
             self.rejected += 1
@@ -508,8 +509,9 @@ class Simulation:
         self.p.reorder_fluid(order)
         self.nb.permute_targets(order)
         # the step's per-particle results go with their particles: the monitor reads them
-        # before the next step recomputes them
-        for a in (self.sin_t, self.cos_t, self.gn, self.ax, self.ay, self.u_old, self.v_old, *self.backup.values()):
+        # before the next step recomputes them, and the leapfrog's first kick uses them
+        # (the backup and u_old, v_old are written afresh within each step: not needed)
+        for a in (self.sin_t, self.cos_t, self.gn, self.ax, self.ay):
             a[:] = a[order]
         for t in self.terms:
             t.permute(order)
