@@ -57,15 +57,18 @@ contains
     ncell = ncx * ncy
     ncol = nsub * ncell
     inv_cs = 1.0_dp / cs
-    column_start = 0
+    ! the cells and columns first, in a loop of their own (it vectorises), then the counts
     do i = 1, n
       fx = (x(i) - xmin) * inv_cs
       ix = min(max(int(fx), 0), ncx - 1)
       iy = min(max(int((y(i) - ymin) * inv_cs), 0), ncy - 1)
       jx = min(max(int(fx * nsub), nsub * ix), nsub * ix + nsub - 1)
       cell_of(i) = ix + ncx * iy + 1
-      k = jx + nsub * ncx * iy + 1
-      place(i) = k  ! the column, until the fill below
+      place(i) = jx + nsub * ncx * iy + 1  ! the column, until the fill below
+    end do
+    column_start = 0
+    do i = 1, n
+      k = place(i)
       column_start(k + 1) = column_start(k + 1) + 1
     end do
     column_start(1) = 1
