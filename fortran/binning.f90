@@ -31,7 +31,7 @@ module binning
   !> most contiguous ranges of cell order a search visits (one per row of the block)
   integer, parameter, public :: max_ranges = 2 * cells_per_support + 1
   !> columns per cell (build_cells): the pair sums' rows clipped to a quarter cell
-  integer, parameter, public :: columns_per_cell = 4
+  integer, parameter, public :: columns_per_cell = 8
 
 contains
 

@@ -87,10 +87,18 @@ CELLS_PER_SUPPORT = int(_core.cells_per_support_value())  # binning::cells_per_s
 COLUMNS_PER_CELL = int(_core.columns_per_cell_value())    # binning::columns_per_cell
 
 
-def cell_side(support: float) -> float:
-    """Cell side for a support radius: support / CELLS_PER_SUPPORT, enlarged by a relative
-    1e-12 so that rounding in the cell index can never put a pair one cell further apart."""
-    return support / CELLS_PER_SUPPORT * (1.0 + 1.0e-12)
+# The pair sums' cells are half the support: their sweep clips each row to columns
+# (binning::columns_per_cell), so taller rows cost little in candidates and save a row
+# of search a particle (3 rows instead of 4: 10.8 -> 10.2 ms at 2-D 1e5, docs/performance.md).
+# The other searches keep a third.
+SUMS_CELLS_PER_SUPPORT = 2
+
+
+def cell_side(support: float, per: int = CELLS_PER_SUPPORT) -> float:
+    """Cell side for a support radius: support / per (at most CELLS_PER_SUPPORT), enlarged
+    by a relative 1e-12 so that rounding in the cell index can never put a pair one cell
+    further apart."""
+    return support / per * (1.0 + 1.0e-12)
 
 
 class Neighbours:
@@ -130,8 +138,8 @@ class Neighbours:
         self._slot_lists = False  # the owned-pair lists sit in the skin's slots (nstart, counts)
         self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
 
-    def _grid(self, x, y, support):
-        cs = cell_side(support)
+    def _grid(self, x, y, support, per):
+        cs = cell_side(support, per)
         xmin, xmax = float(x.min()), float(x.max())
         ymin, ymax = float(y.min()), float(y.max())
         ncx = int((xmax - xmin) / cs) + 1
@@ -143,14 +151,14 @@ class Neighbours:
             ncy = int((ymax - ymin) / cs) + 1
         return xmin, ymin, cs, ncx, ncy
 
-    def bin(self, x: np.ndarray, y: np.ndarray, support: float) -> None:
-        """Sort all particles into cells of side >= support / CELLS_PER_SUPPORT."""
+    def bin(self, x: np.ndarray, y: np.ndarray, support: float, per: int = CELLS_PER_SUPPORT) -> None:
+        """Sort all particles into cells of side >= support / per."""
         n = len(x)
         if len(self.cell_of) != n:  # views of exactly n entries onto buffers that only grow
             self.cell_of, self.cell_members, self.place = (self._buffer(k, n, np.int32)
                                                             for k in ("cell_of", "cell_members", "place"))
             self.xs, self.ys = self._buffer("xs", n, np.float64), self._buffer("ys", n, np.float64)
-        self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support)
+        self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support, per)
         ncell = self.ncx * self.ncy
         if len(self.cell_start_buf) < ncell + 1:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
@@ -166,7 +174,7 @@ class Neighbours:
         Last build's counts (kept in self.counts) size the lists, so they are usually
         gathered in one pass; forget() makes the next build count first."""
         require(x, y)
-        self.bin(x, y, support)
+        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT)  # the cells of the sums (bin_for_sums)
         self._lists(nt, support)
 
     def _lists(self, nt: int, support: float) -> None:
@@ -205,7 +213,7 @@ class Neighbours:
         works from the cells alone): no neighbour lists.  owned_pairs() and pairs() list
         the pairs of this binning (at the positions binned) when asked."""
         require(x, y)
-        self.bin(x, y, support)
+        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT)
         self.nt = nt
         self._strips(support)
         self.lists_current = False
