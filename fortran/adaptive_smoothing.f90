@@ -46,7 +46,7 @@ module adaptive_smoothing
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
             adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, &
-            sort_candidates, candidate_reach, owned_from_candidates
+            sort_candidates, candidate_reach, mirror_candidates, spread_candidates
 
   real(dp), parameter :: pi = acos(-1.0_dp)
   ! search radius of a length's gather over the length tried (1.25 -> 1.03: the Newton step
@@ -501,7 +501,7 @@ contains
       logical, intent(in) :: fill
       integer(ip), intent(out) :: m
       integer(ip) :: ix, iy, jx0, jx1, jy, reach, k, b, pa
-      real(dp) :: px, py, dx, dy, s2, sa
+      real(dp) :: px, py, dx, dy, d2, s2, sa
 
       m = 0
       sa = sup(a)
@@ -519,14 +519,22 @@ contains
           ! the distance first: xs, ys run in cell order, sup(b) is a scattered read
           dx = px - xs(k)
           dy = py - ys(k)
-          if (dx * dx + dy * dy >= s2) cycle
+          d2 = dx * dx + dy * dy
+          if (d2 >= s2) cycle
           b = cell_members(k)
           if (a > nt .and. b > nt) cycle
           if (owned_only) then
             if (sup(b) > sa .or. (sup(b) == sa .and. k < pa)) cycle
           end if
           if (fill) then
-            if (nstart(a) + m < nstart(a + 1)) nbr(nstart(a) + m) = b
+            if (nstart(a) + m < nstart(a + 1)) then
+              ! a candidate that does not list a (outside its own radius) marked for
+              ! mirror_candidates: -b (the relation is made symmetric there)
+              nbr(nstart(a) + m) = b
+              if (.not. owned_only) then
+                if (d2 >= sup(b) * sup(b)) nbr(nstart(a) + m) = -b
+              end if
+            end if
           end if
           m = m + 1
         end do
@@ -536,11 +544,14 @@ contains
   end subroutine adaptive_neighbour_list
 
   !> Each candidate list cand(cstart(a) : cstart(a) + ccount(a) - 1) in ascending index, by
-  !> insertion (a list comes in cell order, close to the index order: solver::sort_by_cell).
-  !> The index order does not change while the lists are kept, so they are sorted once.
-  subroutine sort_candidates(n, cstart, ccount, cand)
+  !> insertion (a list comes in cell order, close to the index order: solver::sort_by_cell),
+  !> and its tail, the candidates b > a: tcount(a) of them from tstart(a) (the pairs a owns
+  !> in the symmetric relation of mirror_candidates).  The index order does not change
+  !> while the lists are kept, so they are sorted once.
+  subroutine sort_candidates(n, cstart, ccount, cand, tstart, tcount)
     integer(ip), intent(in) :: n, cstart(n), ccount(n)
     integer(ip), intent(inout) :: cand(*)
+    integer(ip), intent(out) :: tstart(n), tcount(n)
     integer(ip) :: a, k, j, key, c0
 
     !$omp parallel do schedule(dynamic, 256) if(n >= min_pair_targets) private(k, j, key, c0)
@@ -556,6 +567,13 @@ contains
         end do
         cand(c0 + j + 1) = key
       end do
+      k = ccount(a)
+      do while (k >= 1)
+        if (cand(c0 + k) < a) exit
+        k = k - 1
+      end do
+      tstart(a) = c0 + k + 1
+      tcount(a) = ccount(a) - k
     end do
     !$omp end parallel do
   end subroutine sort_candidates
@@ -651,46 +669,66 @@ contains
     !$omp end parallel do
   end subroutine candidate_reach
 
-  !> The owned-pair lists from the candidate lists (sorted by sort_candidates): the pairs of
-  !> adaptive_neighbour_list, but ties of equal supports owned by the lower index and each
-  !> list in ascending index, so that they do not depend on the binning and stay the same
-  !> lists while the candidates are kept.  a's list in nbr(ostart(a) : ostart(a) +
-  !> counts(a) - 1), in the slot ostart(a) : ostart(a+1) - 1 given; over = number of lists
-  !> longer than their slot (only their first entries written: call again with slots of
-  !> counts).  short = number of particles whose support sup(a) passes their reach
-  !> (candidate_reach): their lists may miss a pair, build anew.
-  subroutine owned_from_candidates(n, nt, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, short, over)
-    integer(ip), intent(in) :: n, nt, cstart(n), ccount(n), cand(*), ostart(n + 1)
-    real(dp), intent(in) :: x(n), y(n), sup(n), reach(n)
-    integer(ip), intent(inout) :: nbr(*)
-    integer(ip), intent(out) :: counts(n), short, over
-    integer(ip) :: a, k, b, m
-    real(dp) :: sa, s2, dx, dy
+  !> The candidate relation made symmetric: b is listed for a iff r0 < max(radius_a,
+  !> radius_b) at the build, so that each pair can be owned by its lower index for the lists'
+  !> whole life (sort_candidates: the tails).  adaptive_neighbour_list marked each b of a's
+  !> list that does not list a as -b; here a is appended to each such b's list and the mark
+  !> dropped, serially (the marks are few: a few % of the entries, at fronts whose skins
+  !> were widened).  inc(b) = entries b receives; over = number of lists whose slot
+  !> cstart(b) : cstart(b+1) - 1 cannot take them (then nothing is changed: spread the lists
+  !> into larger slots with spread_candidates and call again).
+  subroutine mirror_candidates(n, cstart, ccount, cand, inc, over)
+    integer(ip), intent(in) :: n, cstart(n + 1)
+    integer(ip), intent(inout) :: ccount(n), cand(*)
+    integer(ip), intent(out) :: inc(n), over
+    integer(ip) :: a, k, b
+    logical, allocatable :: marked(:)
 
-    short = 0
-    over = 0
-    !$omp parallel do schedule(dynamic, 64) if(n >= min_pair_targets) private(k, b, m, sa, s2, dx, dy) &
-    !$omp reduction(+:short, over)
+    allocate(marked(n))
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k)
     do a = 1, n
-      sa = sup(a)
-      if (sa > reach(a)) short = short + 1
-      s2 = sa * sa
-      m = 0
+      marked(a) = .false.
+      inc(a) = 0
       do k = cstart(a), cstart(a) + ccount(a) - 1
-        b = cand(k)
-        dx = x(a) - x(b)
-        dy = y(a) - y(b)
-        if (dx * dx + dy * dy >= s2) cycle
-        if (a > nt .and. b > nt) cycle
-        if (sup(b) > sa .or. (sup(b) == sa .and. b < a)) cycle
-        if (ostart(a) + m < ostart(a + 1)) nbr(ostart(a) + m) = b
-        m = m + 1
+        if (cand(k) < 0) marked(a) = .true.
       end do
-      counts(a) = m
-      if (ostart(a) + m > ostart(a + 1)) over = over + 1
     end do
     !$omp end parallel do
-  end subroutine owned_from_candidates
+    do a = 1, n
+      if (.not. marked(a)) cycle
+      do k = cstart(a), cstart(a) + ccount(a) - 1
+        if (cand(k) < 0) inc(-cand(k)) = inc(-cand(k)) + 1
+      end do
+    end do
+    over = count(ccount + inc > cstart(2:) - cstart(:n))
+    if (over > 0) return
+    do a = 1, n
+      if (.not. marked(a)) cycle
+      do k = cstart(a), cstart(a) + ccount(a) - 1
+        b = -cand(k)
+        if (b <= 0) cycle
+        cand(k) = b
+        cand(cstart(b) + ccount(b)) = a
+        ccount(b) = ccount(b) + 1
+      end do
+    end do
+  end subroutine mirror_candidates
+
+  !> The lists cand(cstart(a) : cstart(a) + ccount(a) - 1) moved in place to start at
+  !> fresh(a) >= cstart(a) (fresh ascending with room for each list): from the last list
+  !> to the first, so that no list is overwritten before it is moved.
+  subroutine spread_candidates(n, cstart, fresh, ccount, cand)
+    integer(ip), intent(in) :: n, cstart(n), fresh(n), ccount(n)
+    integer(ip), intent(inout) :: cand(*)
+    integer(ip) :: a, k
+
+    do a = n, 1, -1
+      if (fresh(a) == cstart(a)) cycle
+      do k = ccount(a) - 1, 0, -1
+        cand(fresh(a) + k) = cand(cstart(a) + k)
+      end do
+    end do
+  end subroutine spread_candidates
 
   !> The depth gradient with the grad-h correction, and where asked for the raw
   !> velocity-gradient and viscous sums (as kernel_sums::pair_sums, the kernels averaged over
@@ -706,7 +744,7 @@ contains
     real(dp), intent(out) :: dhdx(nt), dhdy(nt)
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa
+    real(dp) :: dx, dy, d2, sa, sp, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa
     real(dp) :: gx, gy, sxx, sxy, syx, syy, su, sv
     real(dp), allocatable :: il(:), fg(:), fl(:)
 
@@ -722,7 +760,8 @@ contains
     !$omp end parallel do
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa, gx, gy, sxx, sxy, &
+      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa, gx, gy, &
+      !$omp sxx, sxy, &
       !$omp syx, syy, &
       !$omp su, sv)
       do s = colour, nstrip, 3
@@ -730,17 +769,21 @@ contains
           a = strip_members(t)
           va = vol(a)
           ila = il(a)
+          sa = sh%supf * l(a)
           oa = 1.0_dp / omega(a)
           gx = 0.0_dp; gy = 0.0_dp
           sxx = 0.0_dp; sxy = 0.0_dp; syx = 0.0_dp; syy = 0.0_dp
           su = 0.0_dp; sv = 0.0_dp
           do k = nstart(a), nstart(a) + counts(a) - 1
             b = nbr(k)
-            vb = vol(b)
-            ilb = il(b)
             dx = x(a) - x(b)
             dy = y(a) - y(b)
-            r = sqrt(dx * dx + dy * dy)
+            d2 = dx * dx + dy * dy
+            sp = max(sa, sh%supf * l(b))
+            if (d2 >= sp * sp) cycle  ! a candidate of the skin beyond both supports
+            vb = vol(b)
+            ilb = il(b)
+            r = sqrt(d2)
             fa = gradient(sh, r, ila, fg(a))
             fb = gradient(sh, r, ilb, fg(b))
             fm = 0.5_dp * (fa + fb)
@@ -827,24 +870,28 @@ contains
     type(shape_t), intent(in) :: sh
     real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, r, fx, fy, sx, sy, va
+    real(dp) :: dx, dy, d2, sa, sp, r, fx, fy, sx, sy, va
     real(dp), allocatable :: il(:), fg(:), fl(:)
 
     allocate(il(n), fg(n), fl(n))
     call kernel_factors(sh, n, l, il, fg, fl)
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, r, fx, fy, sx, sy, va)
+      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, fx, fy, sx, sy, va)
       do s = colour, nstrip, 3
         do t = strip_first(s), strip_first(s + 1) - 1
           a = strip_members(t)
           va = vol(a)
+          sa = sh%supf * l(a)
           sx = 0.0_dp; sy = 0.0_dp
           do k = nstart(a), nstart(a) + counts(a) - 1
             b = nbr(k)
             dx = x(a) - x(b)
             dy = y(a) - y(b)
-            r = sqrt(dx * dx + dy * dy)
+            d2 = dx * dx + dy * dy
+            sp = max(sa, sh%supf * l(b))
+            if (d2 >= sp * sp) cycle  ! a candidate of the skin beyond both supports
+            r = sqrt(d2)
             if (term == PAIR_EARTH_PRESSURE) then
               call pressure_pair(a, b, dx, dy, r, fx, fy)
             else

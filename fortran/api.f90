@@ -530,16 +530,35 @@ subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, 
                  sup, owned_only /= 0, presized /= 0, cap, nstart, nbr, counts, needed, ntot)
 end subroutine adaptive_neighbour_list
 
-! The skin's candidate lists (adaptive_smoothing): sorted to this step's cell order, how far
-! each still reaches, and the owned-pair lists taken from them.
-subroutine sort_candidates(n, ncand, cstart, ccount, cand)
+! The skin's candidate lists (adaptive_smoothing): made symmetric, sorted to index order
+! with their tails, and how far each still reaches.
+subroutine sort_candidates(n, ncand, cstart, ccount, cand, tstart, tcount)
   use, intrinsic :: iso_c_binding, only: c_int
   use adaptive_smoothing, only: sort_impl => sort_candidates
   implicit none
   integer(c_int), intent(in) :: n, ncand, cstart(n), ccount(n)
-  integer(c_int), intent(inout) :: cand(ncand)
-  call sort_impl(n, cstart, ccount, cand)
+  integer(c_int), intent(inout) :: cand(ncand), tstart(n), tcount(n)
+  call sort_impl(n, cstart, ccount, cand, tstart, tcount)
 end subroutine sort_candidates
+
+subroutine mirror_candidates(n, ncand, cstart, ccount, cand, inc, over)
+  use, intrinsic :: iso_c_binding, only: c_int
+  use adaptive_smoothing, only: mirror_impl => mirror_candidates
+  implicit none
+  integer(c_int), intent(in) :: n, ncand, cstart(n + 1)
+  integer(c_int), intent(inout) :: ccount(n), cand(ncand), inc(n)
+  integer(c_int), intent(out) :: over
+  call mirror_impl(n, cstart, ccount, cand, inc, over)
+end subroutine mirror_candidates
+
+subroutine spread_candidates(n, ncand, cstart, fresh, ccount, cand)
+  use, intrinsic :: iso_c_binding, only: c_int
+  use adaptive_smoothing, only: spread_impl => spread_candidates
+  implicit none
+  integer(c_int), intent(in) :: n, ncand, cstart(n), fresh(n), ccount(n)
+  integer(c_int), intent(inout) :: cand(ncand)
+  call spread_impl(n, cstart, fresh, ccount, cand)
+end subroutine spread_candidates
 
 subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
@@ -550,18 +569,6 @@ subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, r
   real(c_double), intent(inout) :: reach(n)
   call reach_impl(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
 end subroutine candidate_reach
-
-subroutine owned_from_candidates(n, nt, ncand, nnbr, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, &
-                                 short, over)
-  use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use adaptive_smoothing, only: owned_impl => owned_from_candidates
-  implicit none
-  integer(c_int), intent(in) :: n, nt, ncand, nnbr, cstart(n), ccount(n), cand(ncand), ostart(n + 1)
-  real(c_double), intent(in) :: x(n), y(n), sup(n), reach(n)
-  integer(c_int), intent(inout) :: nbr(nnbr), counts(n)
-  integer(c_int), intent(out) :: short, over
-  call owned_impl(n, nt, x, y, sup, reach, cstart, ccount, cand, ostart, nbr, counts, short, over)
-end subroutine owned_from_candidates
 
 subroutine adaptive_pair_sums(nt, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, l, omega, family, dims, nstart, &
                               counts, nbr, strip_first, strip_members, with_velocity, with_viscous, dhdx, dhdy, &

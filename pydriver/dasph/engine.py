@@ -128,14 +128,14 @@ class Neighbours:
         self.nbr = np.zeros(1024, np.int32)
         self.n = 0
         self.nt = 0
-        self.ntot = 0
+        self._ntot = 0
         self.lists_current = False  # the lists describe the particles binned last
         self._skin_key = self._next_key = None  # the skin's candidate lists (build_adaptive)
         self._skin_n = 0
         self.skin_usable = False
         self.cand = np.zeros(1024, np.int32)
         self._widen = np.ones(0)
-        self._slot_lists = False  # the owned-pair lists sit in the skin's slots (nstart, counts)
+        self._tail_lists = False  # the sums' lists are the skin's tails (tstart, tcount in cand)
         self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
 
     def _grid(self, x, y, support, per):
@@ -205,6 +205,7 @@ class Neighbours:
                 break
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
+        self._tail_lists = False
         self._strips(support)
         self.lists_current = True
 
@@ -229,7 +230,7 @@ class Neighbours:
         if skin:
             self._skin_lists(nt, sup)
         else:
-            self._slot_lists = False
+            self._tail_lists = False
             self.nstart = self._buffer("nstart", n + 1, np.int32)
             self.counts = self._buffer("counts", max(n, 1), np.int32)
             self.nbr, ntot = self._scan(nt, sup, True, self.nstart, self.counts, self.nbr)
@@ -291,13 +292,13 @@ class Neighbours:
         n = self.n
         widen = self._skin_widen(n)
         if self.skin_usable:
-            short = self._owned_from_candidates(nt, sup)
-            if short == 0:
+            fell = sup[:n] > self.reach[:n]
+            if not fell.any():
+                self._use_tails(nt, sup)
                 return
             self.skin_rebuilds_short += 1
             # the lists that fell short are those of particles moving against their
             # neighbours (a front): theirs get a wider skin, the rest keep theirs
-            fell = sup[:n] > self.reach[:n]
             widen[fell] = np.minimum(self.WIDEN * widen[fell], self.WIDEN_MAX)
         self.skin_builds += 1
         radius = sup[:n] * self.SKIN * widen
@@ -320,17 +321,49 @@ class Neighbours:
             if len(self.cand) > 1024:  # counted first: the larger buffer is made after this one is freed
                 self.cand = np.zeros(1024, np.int32)
             self.cand, _ = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand)
+        self._mirror(n)
         self.radius = self._buffer("skin_radius", n, np.float64)
         self.radius[:] = radius
-        _core.sort_candidates(self.cstart[:n], self.ccount[:n], self.cand, n=n, ncand=len(self.cand))
+        self._sort_candidates(n)
         self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
         self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
         self.reach = self._buffer("skin_reach", n, np.float64)
         self._reach()
         self._skin_key, self._skin_n = self._next_key, n
         self.skin_usable = True
-        if self._owned_from_candidates(nt, sup):
+        if np.any(sup[:n] > self.reach[:n]):
             raise RuntimeError("fresh candidate lists miss a pair")  # cannot happen: reach = radius (1 - 1e-9)
+        self._use_tails(nt, sup)
+
+    def _mirror(self, n: int) -> None:
+        """The candidate relation made symmetric (mirror_candidates), the lists spread into
+        larger slots first where the entries they receive do not fit."""
+        inc = self._buffer("skin_inc", max(n, 1), np.int32)
+        for _ in range(2):
+            over = _core.mirror_candidates(self.cstart[: n + 1], self.ccount[:n], self.cand, inc[:n], n=n,
+                                           ncand=len(self.cand))
+            if not over:
+                return
+            slot = np.maximum(np.diff(self.cstart[: n + 1]), self.ccount[:n] + inc[:n] + 3).astype(np.int64)
+            fresh = np.empty(n + 1, np.int64)
+            fresh[0] = 1
+            np.cumsum(slot, out=fresh[1:])
+            fresh[1:] += 1
+            if fresh[n] - 1 > len(self.cand):
+                grown = np.zeros(int(1.05 * fresh[n]) + 1024, np.int32)
+                grown[: self.cstart[n] - 1] = self.cand[: self.cstart[n] - 1]
+                self.cand = grown
+            _core.spread_candidates(self.cstart[:n], fresh[:n].astype(np.int32), self.ccount[:n], self.cand, n=n,
+                                    ncand=len(self.cand))
+            self.cstart[: n + 1] = fresh
+        raise RuntimeError("candidate lists spread into larger slots still lack room")  # cannot happen
+
+    def _sort_candidates(self, n: int) -> None:
+        """The candidate lists in index order, and their tails (sort_candidates)."""
+        self.tstart = self._buffer("skin_tstart", max(n, 1), np.int32)
+        self.tcount = self._buffer("skin_tcount", max(n, 1), np.int32)
+        _core.sort_candidates(self.cstart[:n], self.ccount[:n], self.cand, self.tstart[:n], self.tcount[:n], n=n,
+                              ncand=len(self.cand))
 
     def _reach(self) -> None:
         """How far each candidate list still holds every neighbour (candidate_reach), the
@@ -338,38 +371,24 @@ class Neighbours:
         _core.candidate_reach(self.x, self.y, self.x0, self.y0, self.radius, self.SKIN * self.support, self.cell_of,
                               self.cs, self.ncx, self.ncy, self.reach, n=self.n)
 
-    def _owned_from_candidates(self, nt: int, sup: np.ndarray) -> int:
-        """The owned-pair lists from the candidates into slots sized from the last call's
-        lists (+20 % and 8; a third of the candidates the first time), again with exact
-        slots if one is too short; returns how many lists fell short of their support."""
+    def _use_tails(self, nt: int, sup: np.ndarray) -> None:
+        """The sums take the candidates' tails, each pair owned by its lower index and
+        summed where r < the larger support (every such pair is in the tail while each
+        support is within its reach: docs/physics.md)."""
         n = self.n
-        ostart = self._buffer("ostart", n + 1, np.int32)
-        hint = self.counts[:n] if self._slot_lists and len(self.nstart) == n + 1 else self.ccount[:n] // 3
-        slot = (1.1 * hint).astype(np.int64) + 4
-        self.counts = self._buffer("counts", max(n, 1), np.int32)
-        for _ in range(2):
-            ostart[0] = 1
-            np.cumsum(slot, out=ostart[1:])
-            ostart[1:] += 1
-            if ostart[n] - 1 > len(self.nbr):
-                self.nbr = None  # freed first (the lists are made anew)
-                self.nbr = np.zeros(int(1.05 * ostart[n]) + 1024, np.int32)
-            short, over = _core.owned_from_candidates(nt, self.x, self.y, sup[:n], self.reach, self.cstart[:n],
-                                                      self.ccount[:n], self.cand, ostart, self.nbr,
-                                                      self.counts[:n], n=n, ncand=len(self.cand),
-                                                      nnbr=len(self.nbr))
-            if not over:
-                break
-            slot = self.counts[:n].astype(np.int64)
-        self.nstart = ostart
-        self._slot_lists = True
-        self.nt, self.ntot = nt, int(self.counts[:n].sum())
-        return int(short)
+        self.sup = self._buffer("skin_sup", max(n, 1), np.float64)
+        self.sup[:n] = sup[:n]
+        self._tail_lists = True
+        self.nt, self.ntot = nt, -1  # counted by owned_pairs when asked
 
     def owned_list_args(self) -> dict:
-        """The owned-pair lists and strips of build_adaptive, as the adaptive sums take them."""
+        """The owned-pair lists and strips of build_adaptive, as the adaptive sums take them:
+        the skin's tails (candidates; the sums skip those beyond both supports) or the lists
+        by the larger support."""
         n = self.n
-        return {"nstart": self.nstart[:n], "counts": self.counts[:n], "nbr": self.nbr, "ncap": len(self.nbr),
+        start, counts, nbr = ((self.tstart, self.tcount, self.cand) if self._tail_lists
+                              else (self.nstart, self.counts, self.nbr))
+        return {"nstart": start[:n], "counts": counts[:n], "nbr": nbr, "ncap": len(nbr),
                 "nstrip": self.nstrip, "strip_first": self.strip_first[: self.nstrip + 1],
                 "strip_members": self.cell_members}
 
@@ -402,46 +421,71 @@ class Neighbours:
 
     def permute_targets(self, order: np.ndarray) -> None:
         """Keep last build's counts in step with a permutation of the first len(order) particles
-        (and the skin's owned-pair lists and cells: they stay the pairs of the permuted set,
+        (and the skin's candidate lists and cells: they stay the pairs of the permuted set,
         for sums between this and the next step, e.g. the monitor's)."""
         k = len(order)
-        if self._slot_lists:
+        tails = self._tail_lists
+        if tails:
             self._permute_lists(order)
         elif len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
-        self.lists_current = self._slot_lists
+        self.lists_current = tails
         widen = self._widen
         self.forget_skin()
         if len(widen) >= k:  # the skins learnt and the list lengths go with their particles
             widen[:k] = widen[:k][order]
             self._widen = widen
-            self.ccount[:k] = self.ccount[:k][order]
+            if not tails:
+                self.ccount[:k] = self.ccount[:k][order]
             self.radius[:k] = self.radius[:k][order]
 
     def _permute_lists(self, order: np.ndarray) -> None:
-        """The skin's owned-pair lists, strips and cells renumbered for particle i -> the
-        position of i in order (a list keeps its slot; gaps between lists are not read)."""
+        """The skin's candidate lists, strips and cells renumbered for particle i -> the
+        position of i in order (a list keeps its slot; gaps between lists are not read),
+        sorted again to index order with their tails."""
         k, n = len(order), self.n
         new = np.arange(1, n + 1, dtype=np.int32)
         new[order] = np.arange(1, k + 1, dtype=np.int32)  # one-based: new[old - 1]
-        for a in (self.nstart, self.counts, self.place, self.cell_of):
+        for a in (self.cstart, self.ccount, self.sup, self.place, self.cell_of):
             a[:k] = a[:k][order]
-        end = int(self.nstart[:n].max() + self.counts[:n].max()) if n else 0
-        used = self.nbr[:end]
+        end = int((self.cstart[:n] + self.ccount[:n]).max()) if n else 0
+        used = self.cand[:end]
         ok = (used >= 1) & (used <= n)
         used[ok] = new[used[ok] - 1]
         self.cell_members[:] = new[self.cell_members - 1]
+        self._sort_candidates(n)
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
-        """(a, b) zero-based index arrays of the pairs owned by particles first..last-1."""
+        """(a, b) zero-based index arrays of the pairs owned by particles first..last-1: from
+        the skin's tails those within the larger support now (a < b), else the owned-pair
+        lists."""
         if not self.lists_current:
             self._lists(self.nt, self.support)
         last = self.n if last is None else last
-        counts = self.counts[first:last]
+        start, counts, nbr = ((self.tstart, self.tcount, self.cand) if self._tail_lists
+                              else (self.nstart, self.counts, self.nbr))
+        counts = counts[first:last]
         a = np.repeat(np.arange(first, last), counts)
-        start = np.repeat(self.nstart[first:last] - 1, counts)
+        start = np.repeat(start[first:last] - 1, counts)
         within = np.arange(len(a)) - np.repeat(np.cumsum(counts) - counts, counts)
-        return a, self.nbr[start + within] - 1
+        b = nbr[start + within] - 1
+        if self._tail_lists:
+            dx, dy = self.x[a] - self.x[b], self.y[a] - self.y[b]
+            s = np.maximum(self.sup[a], self.sup[b])
+            keep = dx * dx + dy * dy < s * s
+            a, b = a[keep], b[keep]
+        return a, b
+
+    @property
+    def ntot(self) -> int:
+        """The number of owned pairs (each pair once)."""
+        if self._tail_lists and self._ntot < 0:  # counted in chunks, when asked
+            self._ntot = sum(len(self.owned_pairs(f, min(f + 200_000, self.n))[0]) for f in range(0, self.n, 200_000))
+        return self._ntot
+
+    @ntot.setter
+    def ntot(self, value: int) -> None:
+        self._ntot = value
 
     def pairs(self):
         """(i, j) zero-based index arrays of every ordered pair r < support with i a target,
