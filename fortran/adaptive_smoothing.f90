@@ -91,33 +91,13 @@ contains
     end if
   end function make_shape
 
-  !> s(q) = l^D W(r, l) and ds/dq at q = r/l of the Gaussian.
-  pure subroutine gaussian_scaled_weight(sh, q, s, ds)
-    type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: q
-    real(dp), intent(out) :: s, ds
-    real(dp) :: e
+  !> 1/r of a pair, 0 at r = 0 (the gradient kernels' factor).
+  pure elemental function inverse_distance(r) result(ir)
+    real(dp), intent(in) :: r
+    real(dp) :: ir
 
-    if (q < 1.5_dp) then
-      e = sh%cw * 2.0_dp**sh%dims * exp(-4.0_dp * q * q)
-      s = e
-      ds = -8.0_dp * q * e
-    else
-      s = 0.0_dp; ds = 0.0_dp
-    end if
-  end subroutine gaussian_scaled_weight
-
-  !> s(q) and ds/dq of the poly6 kernel (cw its constant): small enough to be inlined into
-  !> the Newton iteration's loop, where the call per neighbour cost a third of the time.
-  pure subroutine poly6_scaled_weight(cw, q, s, ds)
-    real(dp), intent(in) :: cw, q
-    real(dp), intent(out) :: s, ds
-    real(dp) :: t
-
-    t = max(1.0_dp - q * q, 0.0_dp)
-    s = cw * t**3
-    ds = -6.0_dp * cw * q * t * t
-  end subroutine poly6_scaled_weight
+    ir = merge(1.0_dp / max(r, tiny(1.0_dp)), 0.0_dp, r > 0.0_dp)
+  end function inverse_distance
 
   !> W(r, l) with il = 1/l.
   pure elemental function weight(sh, r, il) result(w)
@@ -134,11 +114,12 @@ contains
     end if
   end function weight
 
-  !> (dW/dr)/r of the gradient kernel (spiky; the Gaussian's own), with il = 1/l and the
-  !> spiky's factor fg = cg il^(D+1) (kernel_factors; the Gaussian does not read it).
-  pure elemental function gradient(sh, r, il, fg) result(f)
+  !> (dW/dr)/r of the gradient kernel (spiky; the Gaussian's own), with il = 1/l, ir = 1/r
+  !> (0 at r = 0: inverse_distance, once per pair for both kernels) and the spiky's factor
+  !> fg = cg il^(D+1) (kernel_factors; the Gaussian reads neither ir nor fg).
+  pure elemental function gradient(sh, r, ir, il, fg) result(f)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: r, il, fg
+    real(dp), intent(in) :: r, ir, il, fg
     real(dp) :: f, q, ia
 
     if (sh%family == KERNEL_GAUSSIAN) then
@@ -147,7 +128,7 @@ contains
                 r * il < 1.5_dp .and. r > 0.0_dp)
     else
       q = min(r * il, 1.0_dp)
-      f = merge(fg * (1.0_dp - q)**2 / max(r, tiny(1.0_dp)), 0.0_dp, r > 0.0_dp)
+      f = fg * (1.0_dp - q)**2 * ir
     end if
   end function gradient
 
@@ -295,36 +276,47 @@ contains
 
   end subroutine particle_lengths
 
-  !> G(l) and dG/dl over the m gathered neighbours (distances r2, volumes vb).
+  !> G(l) and dG/dl over the m gathered neighbours (squared distances r2, volumes vb), from
+  !> s(q) = l^D W(r, l), a function of q^2 = r2 / l^2 alone (no square root per neighbour):
+  !> G = sum V s, dG/dl = -sum V (ds/dq) q / l.
   pure subroutine evaluate(sh, lx, m, r2, vb, gx, dgx)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: lx, r2(:), vb(:)
     integer(ip), intent(in) :: m
+    real(dp), intent(in) :: lx, r2(m), vb(m)
     real(dp), intent(out) :: gx, dgx
     integer(ip) :: k
-    real(dp) :: il, q, s, ds
+    real(dp) :: il, il2, q2, t, ga, da
 
     il = 1.0_dp / lx
-    gx = 0.0_dp
-    dgx = 0.0_dp
+    il2 = il * il
+    ga = 0.0_dp
+    da = 0.0_dp
     if (sh%family == KERNEL_GAUSSIAN) then
+      ! s = cw 2^D exp(-4 q^2) within q < 1.5, q ds/dq = -8 q^2 s
       do k = 1, m
-        q = r2(k) * il
-        call gaussian_scaled_weight(sh, q, s, ds)
-        gx = gx + vb(k) * s
-        dgx = dgx - vb(k) * ds * q * il
+        q2 = r2(k) * il2
+        if (q2 < 2.25_dp) then
+          t = vb(k) * exp(-4.0_dp * q2)
+          ga = ga + t
+          da = da + t * q2
+        end if
       end do
+      gx = sh%cw * 2.0_dp**sh%dims * ga
+      dgx = 8.0_dp * sh%cw * 2.0_dp**sh%dims * il * da
     else
+      ! poly6: s = cw t^3 with t = max(1 - q^2, 0), q ds/dq = -6 cw q^2 t^2
       do k = 1, m
-        q = r2(k) * il
-        call poly6_scaled_weight(sh%cw, q, s, ds)
-        gx = gx + vb(k) * s
-        dgx = dgx - vb(k) * ds * q * il
+        q2 = r2(k) * il2
+        t = max(1.0_dp - q2, 0.0_dp)
+        ga = ga + vb(k) * (t * t * t)
+        da = da + vb(k) * (q2 * t * t)
       end do
+      gx = sh%cw * ga
+      dgx = 6.0_dp * sh%cw * il * da
     end if
   end subroutine evaluate
 
-  !> Distances r2 and volumes vb of the m particles within the support (supf
+  !> Squared distances r2 and volumes vb of the m particles within the support (supf
   !> lsearch) of particle i, in cell order, or with by_index in index order (ib: the
   !> indices); the buffers grow as needed.
   subroutine gather(i, lsearch, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, supf, &
@@ -355,7 +347,7 @@ contains
         if (d2 < s2) then
           if (m == size(r2)) call grow(r2, vb, ib)
           m = m + 1
-          r2(m) = sqrt(d2)
+          r2(m) = d2
           vb(m) = vol(cell_members(k))
           ib(m) = cell_members(k)
         end if
@@ -422,7 +414,7 @@ contains
       d2 = dx * dx + dy * dy
       if (d2 < s2) then
         m = m + 1
-        r2(m) = sqrt(d2)
+        r2(m) = d2
         vb(m) = vol(j)
       end if
     end do
@@ -546,27 +538,45 @@ contains
   !> Each candidate list cand(cstart(a) : cstart(a) + ccount(a) - 1) in ascending index, by
   !> insertion (a list comes in cell order, close to the index order: solver::sort_by_cell),
   !> and its tail, the candidates b > a: tcount(a) of them from tstart(a) (the pairs a owns
-  !> in the symmetric relation of mirror_candidates).  The index order does not change
-  !> while the lists are kept, so they are sorted once.
-  subroutine sort_candidates(n, cstart, ccount, cand, tstart, tcount)
-    integer(ip), intent(in) :: n, cstart(n), ccount(n)
+  !> in the symmetric relation of mirror_candidates).  The last run(a) entries of a list
+  !> (those mirror_candidates appended, in ascending order of the lists they came from) are
+  !> sorted as a run of their own and merged in: inserted one by one they would each travel
+  !> half the list.  The index order does not change while the lists are kept, so they are
+  !> sorted once.
+  subroutine sort_candidates(n, cstart, ccount, run, cand, tstart, tcount)
+    integer(ip), intent(in) :: n, cstart(n), ccount(n), run(n)
     integer(ip), intent(inout) :: cand(*)
     integer(ip), intent(out) :: tstart(n), tcount(n)
-    integer(ip) :: a, k, j, key, c0
+    integer(ip) :: a, k, j, c0, p, q
+    integer(ip), allocatable :: tail(:)
 
-    !$omp parallel do schedule(dynamic, 256) if(n >= min_pair_targets) private(k, j, key, c0)
+    !$omp parallel if(n >= min_pair_targets) private(k, j, c0, p, q, tail)
+    allocate(tail(max(maxval(run), 1)))
+    !$omp do schedule(dynamic, 256)
     do a = 1, n
       c0 = cstart(a) - 1
-      do k = 2, ccount(a)
-        key = cand(c0 + k)
-        j = k - 1
-        do while (j >= 1)
-          if (cand(c0 + j) <= key) exit
-          cand(c0 + j + 1) = cand(c0 + j)
-          j = j - 1
+      q = run(a)
+      p = ccount(a) - q
+      call insertion_sort(cand(c0 + 1 : c0 + p))
+      if (q > 0) then
+        tail(:q) = cand(c0 + p + 1 : c0 + p + q)
+        call insertion_sort(tail(:q))
+        k = p + q  ! merged from the back: the run's entries each go to their place once
+        j = p
+        do while (q >= 1)
+          if (j >= 1) then
+            if (cand(c0 + j) > tail(q)) then
+              cand(c0 + k) = cand(c0 + j)
+              j = j - 1
+              k = k - 1
+              cycle
+            end if
+          end if
+          cand(c0 + k) = tail(q)
+          q = q - 1
+          k = k - 1
         end do
-        cand(c0 + j + 1) = key
-      end do
+      end if
       k = ccount(a)
       do while (k >= 1)
         if (cand(c0 + k) < a) exit
@@ -575,7 +585,31 @@ contains
       tstart(a) = c0 + k + 1
       tcount(a) = ccount(a) - k
     end do
-    !$omp end parallel do
+    !$omp end do
+    deallocate(tail)
+    !$omp end parallel
+
+  contains
+
+    pure subroutine insertion_sort(v)
+      integer(ip), intent(inout) :: v(:)
+      integer(ip) :: k, j, key
+
+      do k = 2, size(v)
+        key = v(k)
+        ! in place already (most are): nothing stored, so that the next entry's test does
+        ! not wait on a store (that wait was most of the sort's time on sorted lists)
+        if (v(k - 1) <= key) cycle
+        j = k - 1
+        do while (j >= 1)
+          if (v(j) <= key) exit
+          v(j + 1) = v(j)
+          j = j - 1
+        end do
+        v(j + 1) = key
+      end do
+    end subroutine insertion_sort
+
   end subroutine sort_candidates
 
   !> How far each particle's candidate list still holds every neighbour: reach(i) such that
@@ -744,13 +778,18 @@ contains
     real(dp), intent(out) :: dhdx(nt), dhdy(nt)
     real(dp), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, d2, sa, sp, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa
+    real(dp) :: dx, dy, d2, sa, sp, r, ir, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa
     real(dp) :: gx, gy, sxx, sxy, syx, syy, su, sv
-    real(dp), allocatable :: il(:), fg(:), fl(:)
+    real(dp), allocatable :: il(:), fg(:), fl(:), io(:)
 
-    allocate(il(n), fg(n), fl(n))
+    allocate(il(n), fg(n), fl(n), io(n))
     call kernel_factors(sh, n, l, il, fg, fl)
 
+    !$omp parallel do schedule(static) if(nt >= min_pointwise)
+    do a = 1, n
+      io(a) = 1.0_dp / omega(a)  ! once per particle, not per pair
+    end do
+    !$omp end parallel do
     !$omp parallel do schedule(static) if(nt >= min_pointwise)
     do a = 1, nt
       dhdx(a) = 0.0_dp
@@ -760,7 +799,7 @@ contains
     !$omp end parallel do
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa, gx, gy, &
+      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, ir, ila, ilb, fa, fb, fp, fm, fv, lw, va, vb, du, dv, oa, gx, gy, &
       !$omp sxx, sxy, &
       !$omp syx, syy, &
       !$omp su, sv)
@@ -770,7 +809,7 @@ contains
           va = vol(a)
           ila = il(a)
           sa = sh%supf * l(a)
-          oa = 1.0_dp / omega(a)
+          oa = io(a)
           gx = 0.0_dp; gy = 0.0_dp
           sxx = 0.0_dp; sxy = 0.0_dp; syx = 0.0_dp; syy = 0.0_dp
           su = 0.0_dp; sv = 0.0_dp
@@ -784,10 +823,11 @@ contains
             vb = vol(b)
             ilb = il(b)
             r = sqrt(d2)
-            fa = gradient(sh, r, ila, fg(a))
-            fb = gradient(sh, r, ilb, fg(b))
+            ir = inverse_distance(r)
+            fa = gradient(sh, r, ir, ila, fg(a))
+            fb = gradient(sh, r, ir, ilb, fg(b))
             fm = 0.5_dp * (fa + fb)
-            fp = 0.5_dp * (fa * oa + fb / omega(b))
+            fp = 0.5_dp * (fa * oa + fb * io(b))
             gx = gx + vb * fp * dx
             gy = gy + vb * fp * dy
             if (b <= nt) then
@@ -870,14 +910,14 @@ contains
     type(shape_t), intent(in) :: sh
     real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip) :: a, b, k, s, t, colour
-    real(dp) :: dx, dy, d2, sa, sp, r, fx, fy, sx, sy, va
+    real(dp) :: dx, dy, d2, sa, sp, r, ir, fx, fy, sx, sy, va
     real(dp), allocatable :: il(:), fg(:), fl(:)
 
     allocate(il(n), fg(n), fl(n))
     call kernel_factors(sh, n, l, il, fg, fl)
     do colour = 1, 3
       !$omp parallel do schedule(dynamic) if(n >= min_pair_targets) &
-      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, fx, fy, sx, sy, va)
+      !$omp private(t, a, b, k, dx, dy, d2, sa, sp, r, ir, fx, fy, sx, sy, va)
       do s = colour, nstrip, 3
         do t = strip_first(s), strip_first(s + 1) - 1
           a = strip_members(t)
@@ -892,10 +932,11 @@ contains
             sp = max(sa, sh%supf * l(b))
             if (d2 >= sp * sp) cycle  ! a candidate of the skin beyond both supports
             r = sqrt(d2)
+            ir = inverse_distance(r)
             if (term == PAIR_EARTH_PRESSURE) then
-              call pressure_pair(a, b, dx, dy, r, fx, fy)
+              call pressure_pair(a, b, dx, dy, r, ir, fx, fy)
             else
-              call viscosity_pair(a, b, dx, dy, r, fx, fy)
+              call viscosity_pair(a, b, dx, dy, r, ir, fx, fy)
             end if
             sx = sx - vol(b) * fx
             sy = sy - vol(b) * fy
@@ -917,9 +958,9 @@ contains
 
     !> 1/2 [P_a grad W(l_a)/Omega_a + P_b grad W(l_b)/Omega_b]; a ghost's P is its
     !> partner's (a pair of a ghost and a copy is never listed).
-    pure subroutine pressure_pair(a, b, dx, dy, r, fx, fy)
+    pure subroutine pressure_pair(a, b, dx, dy, r, ir, fx, fy)
       integer(ip), intent(in) :: a, b
-      real(dp), intent(in) :: dx, dy, r
+      real(dp), intent(in) :: dx, dy, r, ir
       real(dp), intent(out) :: fx, fy
       real(dp) :: fa, fb, cxx, cxy, cyy, axx, axy, ayy, bxx, bxy, byy
 
@@ -933,8 +974,8 @@ contains
       else
         bxx = pxx(b); bxy = pxy(b); byy = pyy(b)
       end if
-      fa = gradient(sh, r, il(a), fg(a)) / omega(a)
-      fb = gradient(sh, r, il(b), fg(b)) / omega(b)
+      fa = gradient(sh, r, ir, il(a), fg(a)) / omega(a)
+      fb = gradient(sh, r, ir, il(b), fg(b)) / omega(b)
       cxx = axx * fa + bxx * fb
       cxy = axy * fa + bxy * fb
       cyy = ayy * fa + byy * fb
@@ -943,9 +984,9 @@ contains
     end subroutine pressure_pair
 
     !> Pi_ab gradbar W_ab of adaptive_artificial_viscosity; zero for a receding pair.
-    pure subroutine viscosity_pair(a, b, dx, dy, r, fx, fy)
+    pure subroutine viscosity_pair(a, b, dx, dy, r, ir, fx, fy)
       integer(ip), intent(in) :: a, b
-      real(dp), intent(in) :: dx, dy, r
+      real(dp), intent(in) :: dx, dy, r, ir
       real(dp), intent(out) :: fx, fy
       real(dp) :: vr, lab, pij
 
@@ -957,7 +998,7 @@ contains
       lab = 0.5_dp * (l(a) + l(b))
       pij = -alpha * 0.5_dp * (wave(a) + wave(b)) * lab * vr &
             / ((r * r + eps * lab * lab) * max(0.5_dp * (depth(a) + depth(b)), tiny(1.0_dp))) &
-            * 0.5_dp * (gradient(sh, r, il(a), fg(a)) + gradient(sh, r, il(b), fg(b)))
+            * 0.5_dp * (gradient(sh, r, ir, il(a), fg(a)) + gradient(sh, r, ir, il(b), fg(b)))
       fx = pij * dx
       fy = pij * dy
     end subroutine viscosity_pair

@@ -532,13 +532,13 @@ end subroutine adaptive_neighbour_list
 
 ! The skin's candidate lists (adaptive_smoothing): made symmetric, sorted to index order
 ! with their tails, and how far each still reaches.
-subroutine sort_candidates(n, ncand, cstart, ccount, cand, tstart, tcount)
+subroutine sort_candidates(n, ncand, cstart, ccount, run, cand, tstart, tcount)
   use, intrinsic :: iso_c_binding, only: c_int
   use adaptive_smoothing, only: sort_impl => sort_candidates
   implicit none
-  integer(c_int), intent(in) :: n, ncand, cstart(n), ccount(n)
+  integer(c_int), intent(in) :: n, ncand, cstart(n), ccount(n), run(n)
   integer(c_int), intent(inout) :: cand(ncand), tstart(n), tcount(n)
-  call sort_impl(n, cstart, ccount, cand, tstart, tcount)
+  call sort_impl(n, cstart, ccount, run, cand, tstart, tcount)
 end subroutine sort_candidates
 
 subroutine mirror_candidates(n, ncand, cstart, ccount, cand, inc, over)

@@ -321,10 +321,10 @@ class Neighbours:
             if len(self.cand) > 1024:  # counted first: the larger buffer is made after this one is freed
                 self.cand = np.zeros(1024, np.int32)
             self.cand, _ = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand)
-        self._mirror(n)
+        received = self._mirror(n)
         self.radius = self._buffer("skin_radius", n, np.float64)
         self.radius[:] = radius
-        self._sort_candidates(n)
+        self._sort_candidates(n, received)
         self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
         self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
         self.reach = self._buffer("skin_reach", n, np.float64)
@@ -335,15 +335,16 @@ class Neighbours:
             raise RuntimeError("fresh candidate lists miss a pair")  # cannot happen: reach = radius (1 - 1e-9)
         self._use_tails(nt, sup)
 
-    def _mirror(self, n: int) -> None:
+    def _mirror(self, n: int) -> np.ndarray:
         """The candidate relation made symmetric (mirror_candidates), the lists spread into
-        larger slots first where the entries they receive do not fit."""
+        larger slots first where the entries they receive do not fit; returns how many
+        entries each list received (appended last)."""
         inc = self._buffer("skin_inc", max(n, 1), np.int32)
         for _ in range(2):
             over = _core.mirror_candidates(self.cstart[: n + 1], self.ccount[:n], self.cand, inc[:n], n=n,
                                            ncand=len(self.cand))
             if not over:
-                return
+                return inc
             slot = np.maximum(np.diff(self.cstart[: n + 1]), self.ccount[:n] + inc[:n] + 3).astype(np.int64)
             fresh = np.empty(n + 1, np.int64)
             fresh[0] = 1
@@ -358,12 +359,15 @@ class Neighbours:
             self.cstart[: n + 1] = fresh
         raise RuntimeError("candidate lists spread into larger slots still lack room")  # cannot happen
 
-    def _sort_candidates(self, n: int) -> None:
-        """The candidate lists in index order, and their tails (sort_candidates)."""
+    def _sort_candidates(self, n: int, run: np.ndarray | None = None) -> None:
+        """The candidate lists in index order, and their tails (sort_candidates); run: the
+        entries each list received from _mirror, last in it."""
         self.tstart = self._buffer("skin_tstart", max(n, 1), np.int32)
         self.tcount = self._buffer("skin_tcount", max(n, 1), np.int32)
-        _core.sort_candidates(self.cstart[:n], self.ccount[:n], self.cand, self.tstart[:n], self.tcount[:n], n=n,
-                              ncand=len(self.cand))
+        if run is None:
+            run = np.zeros(max(n, 1), np.int32)
+        _core.sort_candidates(self.cstart[:n], self.ccount[:n], run[:n], self.cand, self.tstart[:n],
+                              self.tcount[:n], n=n, ncand=len(self.cand))
 
     def _reach(self) -> None:
         """How far each candidate list still holds every neighbour (candidate_reach), the
