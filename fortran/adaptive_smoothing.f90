@@ -631,7 +631,7 @@ contains
     real(dp), intent(out) :: reach(n)
     ! boxes as (min dx, -max dx, min dy, -max dy): one min for all four
     real(dp), allocatable :: cell_box(:, :), row_box(:, :), near(:, :, :)
-    real(dp) :: b(4)
+    real(dp) :: b(4), dx, dy
     integer(ip) :: i, kc, nlev, lev, k, ix, iy, jx, jy, ncell
 
     if (n == 0) return
@@ -688,17 +688,20 @@ contains
       end do
       !$omp end parallel do
     end do
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(lev, b)
+    !$omp parallel do schedule(static) if(n >= min_pointwise) private(lev, b, dx, dy)
     do i = 1, n
       lev = 1
       do while (kc * 2**(lev - 1) < ceiling(radius(i) / cs))
         lev = lev + 1
       end do
       b = near(:, cell_of(i), lev)
-      ! the box [b1, -b2] x [b3, -b4]: its centre and half diagonal
-      reach(i) = radius(i) * (1.0_dp - 1.0e-9_dp) &
-                 - hypot(x(i) - x0(i) - 0.5_dp * (b(1) - b(2)), y(i) - y0(i) - 0.5_dp * (b(3) - b(4))) &
-                 - 0.5_dp * hypot(b(1) + b(2), b(3) + b(4))
+      ! the box [b1, -b2] x [b3, -b4]: its centre and half diagonal (the square roots'
+      ! rounding, a few ulp of a displacement, is far inside the 1e-9 of the radius; the
+      ! library's hypot, guarded against overflow, cost as much as the rest of the reach)
+      dx = x(i) - x0(i) - 0.5_dp * (b(1) - b(2))
+      dy = y(i) - y0(i) - 0.5_dp * (b(3) - b(4))
+      reach(i) = radius(i) * (1.0_dp - 1.0e-9_dp) - sqrt(dx * dx + dy * dy) &
+                 - 0.5_dp * sqrt((b(1) + b(2))**2 + (b(3) + b(4))**2)
     end do
     !$omp end parallel do
   end subroutine candidate_reach
