@@ -423,19 +423,27 @@ class Neighbours:
         self.counts[:] = -1
         self.forget_skin()
 
-    def permute_targets(self, order: np.ndarray) -> None:
+    def permute_targets(self, order: np.ndarray, keep_skin: bool = False) -> None:
         """Keep last build's counts in step with a permutation of the first len(order) particles
         (and the skin's candidate lists and cells: they stay the pairs of the permuted set,
-        for sums between this and the next step, e.g. the monitor's)."""
+        for sums between this and the next step, e.g. the monitor's).  keep_skin: the
+        candidate lists, renumbered and sorted again, serve the next steps too (the caller
+        knows the set is otherwise the same: no periodic copies, whose sources the
+        permutation renumbers); they are the same relation, so the sums are unchanged."""
         k = len(order)
         tails = self._tail_lists
+        keep = keep_skin and tails and self._skin_key is not None and self._skin_n == self.n
         if tails:
             self._permute_lists(order)
         elif len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
         self.lists_current = tails
         widen = self._widen
-        self.forget_skin()
+        if keep:
+            for a in (self.x0, self.y0):
+                a[:k] = a[:k][order]
+        else:
+            self.forget_skin()
         if len(widen) >= k:  # the skins learnt and the list lengths go with their particles
             widen[:k] = widen[:k][order]
             self._widen = widen

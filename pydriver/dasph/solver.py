@@ -507,7 +507,7 @@ class Simulation:
             return
         order = np.argsort(cells, kind="stable")
         self.p.reorder_fluid(order)
-        self.nb.permute_targets(order)
+        self.nb.permute_targets(order, keep_skin=self.n_all == self.p.n)  # no periodic copies
         # the step's per-particle results go with their particles: the monitor reads them
         # before the next step recomputes them, and the leapfrog's first kick uses them
         # (the backup and u_old, v_old are written afresh within each step: not needed)
