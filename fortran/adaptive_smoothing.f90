@@ -713,30 +713,33 @@ contains
   !> dropped, serially (the marks are few: a few % of the entries, at fronts whose skins
   !> were widened).  inc(b) = entries b receives; over = number of lists whose slot
   !> cstart(b) : cstart(b+1) - 1 cannot take them (then nothing is changed: spread the lists
-  !> into larger slots with spread_candidates and call again).
-  subroutine mirror_candidates(n, cstart, ccount, cand, inc, over)
+  !> into larger slots with spread_candidates and call again with counted, inc as it
+  !> came back, marked(a) = whether list a holds a mark).
+  subroutine mirror_candidates(n, counted, cstart, ccount, cand, inc, marked, over)
     integer(ip), intent(in) :: n, cstart(n + 1)
-    integer(ip), intent(inout) :: ccount(n), cand(*)
-    integer(ip), intent(out) :: inc(n), over
+    logical, intent(in) :: counted
+    integer(ip), intent(inout) :: ccount(n), cand(*), inc(n)
+    logical, intent(inout) :: marked(n)
+    integer(ip), intent(out) :: over
     integer(ip) :: a, k, b
-    logical, allocatable :: marked(:)
 
-    allocate(marked(n))
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(k)
-    do a = 1, n
-      marked(a) = .false.
-      inc(a) = 0
-      do k = cstart(a), cstart(a) + ccount(a) - 1
-        if (cand(k) < 0) marked(a) = .true.
+    if (.not. counted) then
+      !$omp parallel do schedule(static) if(n >= min_pointwise) private(k)
+      do a = 1, n
+        marked(a) = .false.
+        inc(a) = 0
+        do k = cstart(a), cstart(a) + ccount(a) - 1
+          if (cand(k) < 0) marked(a) = .true.
+        end do
       end do
-    end do
-    !$omp end parallel do
-    do a = 1, n
-      if (.not. marked(a)) cycle
-      do k = cstart(a), cstart(a) + ccount(a) - 1
-        if (cand(k) < 0) inc(-cand(k)) = inc(-cand(k)) + 1
+      !$omp end parallel do
+      do a = 1, n
+        if (.not. marked(a)) cycle
+        do k = cstart(a), cstart(a) + ccount(a) - 1
+          if (cand(k) < 0) inc(-cand(k)) = inc(-cand(k)) + 1
+        end do
       end do
-    end do
+    end if
     over = count(ccount + inc > cstart(2:) - cstart(:n))
     if (over > 0) return
     do a = 1, n

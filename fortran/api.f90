@@ -541,14 +541,18 @@ subroutine sort_candidates(n, ncand, cstart, ccount, run, cand, tstart, tcount)
   call sort_impl(n, cstart, ccount, run, cand, tstart, tcount)
 end subroutine sort_candidates
 
-subroutine mirror_candidates(n, ncand, cstart, ccount, cand, inc, over)
+subroutine mirror_candidates(n, ncand, counted, cstart, ccount, cand, inc, marked, over)
+  ! marked: flags (0/1), the lists holding a mark (kept for a call with counted)
   use, intrinsic :: iso_c_binding, only: c_int
   use adaptive_smoothing, only: mirror_impl => mirror_candidates
   implicit none
-  integer(c_int), intent(in) :: n, ncand, cstart(n + 1)
-  integer(c_int), intent(inout) :: ccount(n), cand(ncand), inc(n)
+  integer(c_int), intent(in) :: n, ncand, counted, cstart(n + 1)
+  integer(c_int), intent(inout) :: ccount(n), cand(ncand), inc(n), marked(n)
   integer(c_int), intent(out) :: over
-  call mirror_impl(n, cstart, ccount, cand, inc, over)
+  logical, allocatable :: flags(:)
+  flags = marked /= 0
+  call mirror_impl(n, counted /= 0, cstart, ccount, cand, inc, flags, over)
+  marked = merge(1, 0, flags)
 end subroutine mirror_candidates
 
 subroutine spread_candidates(n, ncand, cstart, fresh, ccount, cand)

@@ -340,9 +340,10 @@ class Neighbours:
         larger slots first where the entries they receive do not fit; returns how many
         entries each list received (appended last)."""
         inc = self._buffer("skin_inc", max(n, 1), np.int32)
-        for _ in range(2):
-            over = _core.mirror_candidates(self.cstart[: n + 1], self.ccount[:n], self.cand, inc[:n], n=n,
-                                           ncand=len(self.cand))
+        marked = self._buffer("skin_marked", max(n, 1), np.int32)
+        for counted in range(2):  # counted: the second call has inc and marked from the first
+            over = _core.mirror_candidates(counted, self.cstart[: n + 1], self.ccount[:n], self.cand, inc[:n],
+                                           marked[:n], n=n, ncand=len(self.cand))
             if not over:
                 return inc
             slot = np.maximum(np.diff(self.cstart[: n + 1]), self.ccount[:n] + inc[:n] + 3).astype(np.int64)
