@@ -462,9 +462,10 @@ class Neighbours:
         for a in (self.cstart, self.ccount, self.sup, self.place, self.cell_of):
             a[:k] = a[:k][order]
         end = int((self.cstart[:n] + self.ccount[:n]).max()) if n else 0
-        used = self.cand[:end]
-        ok = (used >= 1) & (used <= n)
-        used[ok] = new[used[ok] - 1]
+        for first in range(0, end, 1 << 20):  # in pieces: temporaries of the whole lists were the run's peak memory
+            used = self.cand[first: min(first + (1 << 20), end)]
+            ok = (used >= 1) & (used <= n)
+            used[ok] = new[used[ok] - 1]
         self.cell_members[:] = new[self.cell_members - 1]
         self._sort_candidates(n)
 
@@ -492,8 +493,8 @@ class Neighbours:
     @property
     def ntot(self) -> int:
         """The number of owned pairs (each pair once)."""
-        if self._tail_lists and self._ntot < 0:  # counted in chunks, when asked
-            self._ntot = sum(len(self.owned_pairs(f, min(f + 200_000, self.n))[0]) for f in range(0, self.n, 200_000))
+        if self._tail_lists and self._ntot < 0:  # counted when asked, in chunks small beside the lists
+            self._ntot = sum(len(self.owned_pairs(f, min(f + 2048, self.n))[0]) for f in range(0, self.n, 2048))
         return self._ntot
 
     @ntot.setter
