@@ -30,12 +30,19 @@
 !> particle with a long kernel (a front, active k) reaches a compressed one (passive k, 11 times
 !> more), the push it exerts is multiplied by the wrong k, and the compression feeds itself.
 !>
-!> Neighbour lists hold each pair once, listed by its owner, the particle with the larger
+!> The sums' lists hold each pair once, listed by its owner.  Built from the cells at the
+!> step's positions (adaptive_neighbour_list), the owner is the particle with the larger
 !> support (ties: the one first in cell order), which finds the other within its own support.
-!> Each particle searches the cells within its own support of its cell (cells sized from a
+!> The skin's lists (a run's; candidate_reach) are candidates instead, kept across steps: the
+!> relation is symmetric (b listed for a iff r0 < max(radius_a, radius_b) at the build,
+!> mirror_candidates), so each pair is owned by its lower index for the lists' whole life and
+!> the sums sweep each list's tail (b > a), skipping the candidates beyond both supports.  No
+!> pair is missed while every support is within its particle's reach: a pair within
+!> max(sup_a, sup_b) = sup_o now has r < sup_o <= reach_o, so r0 < radius_o and it is listed.
+!> Each particle searches the cells within its own radius of its cell (cells sized from a
 !> reference support), so the work per particle is its neighbour count, about the same for
-!> every particle since l_i adapts to the local spacing: O(N).  An owner's pairs reach at most
-!> the largest support away, so strips at least that high (binning::build_strips with the
+!> every particle since l_i adapts to the local spacing: O(N).  A pair summed is less than
+!> the largest support apart, so strips at least that high (binning::build_strips with the
 !> largest support), taken in three colours (s, s + 3, ... together), never share a particle:
 !> the sums do not depend on the thread count.
 module adaptive_smoothing
@@ -431,7 +438,8 @@ contains
   !> ascending in cell order; a counting pass, then the fill.  needed > cap: nbr too small
   !> (call again with a larger one); ntot = number of pairs, -1 on 32-bit overflow.  With
   !> owned_only false, the candidate lists of the skin instead: every b /= a within sup(a)
-  !> (there the skin's radius), pairs of two non-targets left out, ascending in cell order.
+  !> (there the skin's radius), pairs of two non-targets left out, ascending in cell order,
+  !> a b whose own radius does not reach a entered as -b (for mirror_candidates).
   !> With presized, one pass instead of two: the lists go into the slots nstart(a) :
   !> nstart(a+1) - 1 given (sized from the last build), counts(a) = the list's true length,
   !> needed = number of lists longer than their slot (then only their first entries are

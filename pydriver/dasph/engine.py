@@ -102,7 +102,8 @@ def cell_side(support: float, per: int = CELLS_PER_SUPPORT) -> float:
 
 
 class Neighbours:
-    """Cell lists and owned-pair lists for one particle set.
+    """Cell lists and owned-pair lists for one particle set (with per-particle lengths, the
+    skin's candidate lists, whose tails the sums sweep: build_adaptive).
 
     Every particle (targets, ghosts and periodic copies alike) lists the particles after
     it in cell order within the support, so each pair is listed once, by its owner:
@@ -222,9 +223,10 @@ class Neighbours:
     def build_adaptive(self, nt: int, sup: np.ndarray, skin: bool = False) -> None:
         """Owned-pair lists for per-particle supports sup (adaptive_smoothing): a pair is
         listed once, by the particle with the larger support, when r is below it; the set
-        binned last (bin) with cells from a reference support.  With skin, from the
-        candidate lists (reused while skin_ready found them reaching, else built anew from
-        the cells): the same lists to the bit."""
+        binned last (bin) with cells from a reference support.  With skin, the candidate
+        lists' tails instead (reused while skin_ready found them reaching, else built anew
+        from the cells), each pair by its lower index: the same pairs and sums to the bit
+        whether kept or built anew."""
         require(sup)
         n = self.n
         if skin:
@@ -262,10 +264,12 @@ class Neighbours:
             out = np.zeros(int(needed * 1.1) + 1024, np.int32)
 
     # The skin (a Verlet list): candidate lists of every particle within SKIN times its
-    # support when built, in index order, kept while they still hold every neighbour within
-    # the support (candidate_reach: exact, whatever the particles did); each step's lengths
-    # gather from them and its owned-pair lists are filtered from them, equal to the bit to
-    # those built from the cells that step.  1.2 measured best (docs/performance.md).
+    # support when built, made symmetric (b listed for a iff within either's radius), in
+    # index order, kept while they still hold every neighbour within the support
+    # (candidate_reach: exact, whatever the particles did); each step's lengths gather from
+    # them and its sums sweep their tails (the candidates b > a: each pair owned by its
+    # lower index), equal to the bit to lists built from the cells that step.  1.2
+    # measured best (docs/performance.md).
     SKIN = 1.2
     WIDEN, WIDEN_MAX = 1.25, 2.0  # a list that fell short: its skin widened by WIDEN, up to WIDEN_MAX times
 
