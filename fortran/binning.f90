@@ -12,7 +12,10 @@
 !> pair one cell further apart) make the searched block 7 x 7 cells, 5.4 support^2
 !> instead of the 9 support^2 of 3 x 3 full cells: 40 % fewer distance tests (in 1-D
 !> 2.3 instead of 3 supports).  Measured at 1e5 particles in 2-D (B = 4): full cells
-!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7.
+!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7.  The pair sums
+!> (kernel_sums::sweep_cells) bin at half the support instead (engine.SUMS_CELLS_PER_SUPPORT):
+!> they clip each row of their search to columns of an eighth of a cell, so that a taller
+!> row adds few candidates and a particle searches three rows, not four.
 !> Each pair is listed once, by its owner, the particle that comes first in cell order:
 !> a particle searches only the later members of its own cell and the cells after it
 !> (the rest of its row within reach and the rows above), half the block.
