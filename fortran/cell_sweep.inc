@@ -17,13 +17,19 @@
     logical :: live
     ! t's sums, one partial sum per lane
     real(dp), dimension(lanes) :: acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy
+    ! each thread's own copy of the kernel: its constants are then known not to change
+    ! with the stores of the candidate loop, which loads them once instead of in every
+    ! vector
+    type(kernel_t) :: kl
 
+    kl = kern
     beyond2 = 4.0_dp * kern%support**2
     do colour = 1, 2
       !$omp parallel do schedule(dynamic) if(work >= min_pair_work) &
       !$omp private(ix, iy, d, bin, jx0, jx1, fx, fy, half, send, off) &
       !$omp private(t, tp, r, nr, pa, pb, k, k0, k1, kend, j, dx, dy, r2, rr, w, f, va, vb, vm, du, dv) &
-      !$omp private(xa, ya, ua, wa, da, ca, live, acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy)
+      !$omp private(xa, ya, ua, wa, da, ca, live, acc, gx, gy, sxx, sxy, syx, syy, su, sv, sx, sy) &
+      !$omp firstprivate(kl)
       do s = colour, nstrip, 2
         do t = strip_first(s), strip_first(s + 1) - 1
           tp = t + (s - 1) * pad
@@ -101,11 +107,11 @@
               if (polynomial) then
                 ! neither waits for the square root but f's last product
                 ! without their constants, which multiply the sums once (kernel_scales)
-                w = poly6_shape_sq(kern, r2)
-                f = spiky_shape_sq(kern, rr, r2)
+                w = poly6_shape_sq(kl, r2)
+                f = spiky_shape_sq(kl, rr, r2)
               else
-                w = depth_weight(kern, rr)
-                f = gradient_factor(kern, rr)
+                w = depth_weight(kl, rr)
+                f = gradient_factor(kl, rr)
               end if
               if (shock) then
                 ! Monaghan's viscous pressure Pi of an approaching pair times the gradient
@@ -113,7 +119,7 @@
                 ! (min(v.r, 0): zero for receding pairs without a condition, under which
                 ! gcc would not vectorise the division)
                 vr = (ua - uc(k)) * dx + (wa - wc(k)) * dy
-                pij = -alpha * 0.5_dp * (ca + cc(k)) * kern%hs * min(vr, 0.0_dp) &
+                pij = -alpha * 0.5_dp * (ca + cc(k)) * kl%hs * min(vr, 0.0_dp) &
                       / ((r2 + soft) * max(0.5_dp * (da + dc(k)), tiny(1.0_dp))) * f
                 sx(j) = sx(j) - vb * pij * dx
                 sy(j) = sy(j) - vb * pij * dy
@@ -141,9 +147,9 @@
               end if
               if (viscous) then
                 if (polynomial) then
-                  w = viscosity_shape(kern, rr)
+                  w = viscosity_shape(kl, rr)
                 else
-                  w = laplacian_weight(kern, rr)
+                  w = laplacian_weight(kl, rr)
                 end if
                 du = (uc(k) - ua) * w
                 dv = (wc(k) - wa) * w
