@@ -8,7 +8,8 @@ three timings of one N are interleaved (engine 1 thread, engine 2 threads,
 baseline) and each is the minimum over the repeats.
 
 "Pairs" are the engine's neighbour-list entries: ordered (i, j) with r < l, self
-included; the baseline's count is the same by construction.  Pairs per second =
+included, counted on the state every timed block starts from; the baseline's count
+on the same state is the same by construction.  Pairs per second =
 pairs in the step / seconds per step (each pair is visited by the neighbour
 search and both kernel sums).
 
@@ -42,17 +43,23 @@ def measure(dims: int, n: int, with_baseline: bool, repeats: int, budget: float 
     setup = time.perf_counter() - t0
     warm, _ = best_of(sim.step, 2)
     snap = snapshot(sim)
-    k = steps_for(warm, cap=50)  # few enough steps that the layer barely changes in a block
+    # counted on the state every block starts from, as the baseline's below (counted after
+    # the last block, the two read 54.7 and 48.4 pairs a particle at 2-D 1e5)
+    pairs = sim.nb.ordered_pair_count()
+    # few steps a block: the layer spreads and l grows as it runs, the pairs with it (at 2-D
+    # 1e5 48.4 -> 54.7 a particle over the 21 steps of a block; the engine's blocks are
+    # longer than the baseline's, which the comparison leaves in the baseline's favour)
+    k = steps_for(warm, cap=50)
     row = {"dims": dims, "B": B_OF[dims], "N": sim.p.n_fluid, "setup_s": setup, "steps_per_block": k}
 
     kb = 0
     if with_baseline:
         st, pm = bl.from_simulation(sim)
+        row["baseline_pairs"] = float(bl.Pairs(st.x, st.y, st.hs, pm.dims).count_ordered())  # the same state
         tb_warm, _ = best_of(lambda: bl.step(st, pm), 1)  # also pays the first page faults
         kb = min(k, steps_for(tb_warm, block=1.0))
         row["baseline_steps_per_block"] = kb
     t1, t2, tb = Samples(), Samples(), Samples()
-    pairs, bpairs = [], []
     t_start = time.perf_counter()
     for rep in range(3 * repeats):  # extra blocks only while other processes disturb them
         for th, out in ((1, t1), (2, t2)):
@@ -63,14 +70,12 @@ def measure(dims: int, n: int, with_baseline: bool, repeats: int, budget: float 
             rewind(sim, snap)
             st, pm = bl.from_simulation(sim)
             tb.add(timed(lambda: bl.step(st, pm), kb))
-            bpairs.append(st.pairs)
         done = t1.enough(repeats) and t2.enough(repeats) and (not with_baseline or tb.enough(min(repeats, 2)))
         if rep + 1 >= repeats and (done or time.perf_counter() - t_start > budget):
             break
-    pairs.append(sim.nb.ordered_pair_count())  # ordered, self included, as the baseline counts
     engine.set_threads(1)
     row.update({
-        "pairs": float(np.mean(pairs)), "pairs_per_particle": float(np.mean(pairs)) / sim.p.n_fluid,
+        "pairs": float(pairs), "pairs_per_particle": float(pairs) / sim.p.n_fluid,
         "t1_s": t1.best(), "t2_s": t2.best(), "t1_blocks": t1.record(), "t2_blocks": t2.record(),
         "disturbed": not (t1.clean() and t2.clean() and (not with_baseline or tb.clean())),
     })
@@ -80,7 +85,7 @@ def measure(dims: int, n: int, with_baseline: bool, repeats: int, budget: float 
     row["us_per_particle_step_2t"] = 1e6 * row["t2_s"] / row["N"]
     row["thread_speedup"] = row["t1_s"] / row["t2_s"]
     if with_baseline:
-        row.update({"tb_s": tb.best(), "tb_blocks": tb.record(), "baseline_pairs": float(np.mean(bpairs))})
+        row.update({"tb_s": tb.best(), "tb_blocks": tb.record()})
         row["pairs_per_s_baseline"] = row["baseline_pairs"] / row["tb_s"]
         row["ratio_1t"] = row["tb_s"] / row["t1_s"]
         row["ratio_2t"] = row["tb_s"] / row["t2_s"]
