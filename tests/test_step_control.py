@@ -12,15 +12,15 @@ from dasph.cli import main
 from dasph.config import load_scene
 from dasph.runner import run_scene
 from dasph.solver import Simulation, StepFailure
-from dasph.terms import PressureGradient
+from dasph.terms import EarthPressure, PressureGradient
 
 RITTER = Path(__file__).resolve().parents[1] / "inputs" / "ritter.nml"
 QUICK = ["release.n_particles=200", "scene.t_end=0.5", "output.times=0.25", "numerics.threads=1"]
 
 
-def poison(monkeypatch, particle, calls):
+def poison(monkeypatch, particle, calls, term=PressureGradient):
     """Make the pressure term put NaN into one particle's acceleration on the given calls."""
-    drive = PressureGradient.drive
+    drive = term.drive
     count = {"n": 0}
 
     def bad_drive(self, sim, dt):
@@ -29,7 +29,7 @@ def poison(monkeypatch, particle, calls):
         if calls is None or count["n"] in calls:
             sim.ax[particle] = np.nan
 
-    monkeypatch.setattr(PressureGradient, "drive", bad_drive)
+    monkeypatch.setattr(term, "drive", bad_drive)
 
 
 def test_a_non_finite_step_is_retried_with_half_the_step_and_the_run_goes_on(monkeypatch):
@@ -93,3 +93,33 @@ def test_a_2d_run_that_fails_in_its_first_step_stops_with_its_diagnostic_and_dra
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "failed" and "dt_min" in s["failure"]
     assert (out / "failure.npz").is_file()
+
+
+def test_a_retried_step_with_per_particle_lengths_and_earth_pressure_restores_every_array(monkeypatch):
+    """A 2-D granular layer with per-particle lengths and earth pressure, its step made
+    non-finite at the accelerations after the drift (when the lengths, k_x and k_y have
+    already moved on): the retry with half the step equals a clean half step in every
+    particle array: the lengths to the bit, the rest within 1e-14 of each array's scale
+    (the retry evaluates the step's start again, its lengths' Newton step from converged
+    lengths moving the depths at round-off; with the lengths not restored the retry started
+    from the drifted state's lengths: up to 7e-11)."""
+    from conftest import make_scene
+    sc = make_scene(scene={"dims": 2, "t_end": 1.0}, material={"rheology": "voellmy", "phi_bed": 20.0, "xi": 500.0, "earth_pressure": True,
+                                                  "phi_int": 32.0, "stiffness": 200.0},
+                    topography={"seg_length": [400.0], "seg_slope": [30.0], "s_start": -200.0},
+                    release={"s_min": -2.0, "s_max": 0.0, "y_min": -1.0, "y_max": 1.0, "depth": 0.5,
+                             "n_particles": 400},
+                    numerics={"B": 4.0, "smoothing": "particle", "threads": 1})
+    clean = Simulation(sc)
+    assert clean.adaptive and any(type(t) is EarthPressure for t in clean.terms)
+    dt_full = clean.step()
+    halved = Simulation(sc)
+    halved.step(0.5 * dt_full)
+    poison(monkeypatch, particle=7, calls={2}, term=EarthPressure)  # 1: the step's start, 2: after the drift
+    sim = Simulation(sc)
+    assert sim.step() == 0.5 * dt_full and sim.rejected == 1
+    nf = sim.p.n_fluid
+    np.testing.assert_array_equal(sim.p.l[:nf], halved.p.l[:nf])
+    for name in sim.p.array_names():
+        got, want = getattr(sim.p, name)[:nf], getattr(halved.p, name)[:nf]
+        assert np.max(np.abs(got - want)) <= 1e-14 * max(1.0, float(np.max(np.abs(want)))), name

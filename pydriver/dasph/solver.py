@@ -124,8 +124,9 @@ class Simulation:
         self.n_all = n
         self.ax, self.ay, self.gn = np.zeros(nf), np.zeros(nf), np.zeros(nf)
         self.sin_t, self.cos_t = np.zeros(nf), np.zeros(nf)
-        # what a rejected step restores: the motion, and what the terms evolve in a step
-        evolved = [k for t in self.terms for k in t.evolves]
+        # what a rejected step restores: the motion, what the terms evolve in a step, and the
+        # per-particle lengths (the retry's Newton iterations start from the step's own)
+        evolved = [k for t in self.terms for k in t.evolves] + (["l"] if self.adaptive else [])
         self.backup = {k: np.zeros(nf) for k in dict.fromkeys(["x", "y", "u", "v", *evolved])}
         self._ghost_volumes = np.zeros(n - nf)
         self.u_old, self.v_old = np.zeros(nf), np.zeros(nf)
