@@ -49,17 +49,20 @@ subroutine min_pair_work_value(w)
   w = min_pair_work
 end subroutine min_pair_work_value
 
-subroutine build_cells(n, ncol, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, column_start, cell_members, &
-                       xs, ys, place)
+subroutine build_cells(n, x, y, xmin, ymin, cs, ncx, ncy, cell_of, cell_start, column_start, cell_members, &
+                       xs, ys, place, nsub)
+  ! The cells, each cut into nsub columns: columns_per_cell for the pair sums' binning
+  ! (their rows are clipped to columns), 1 for the searches that take whole cells, which
+  ! then need no column pass and keep each cell's particles in index order.
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use binning, only: build_cells_impl => build_cells, columns_per_cell
+  use binning, only: build_cells_impl => build_cells
   implicit none
-  integer(c_int), intent(in) :: n, ncol, ncx, ncy
+  integer(c_int), intent(in) :: n, nsub, ncx, ncy
   real(c_double), intent(in) :: x(n), y(n), xmin, ymin, cs
-  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), column_start(ncol), cell_members(n)
-  integer(c_int), intent(inout) :: place(n)
+  integer(c_int), intent(inout) :: cell_of(n), cell_start(ncx * ncy + 1), column_start(nsub * ncx * ncy + 1)
+  integer(c_int), intent(inout) :: cell_members(n), place(n)
   real(c_double), intent(inout) :: xs(n), ys(n)
-  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, columns_per_cell, cell_of, cell_start, column_start, &
+  call build_cells_impl(n, x, y, xmin, ymin, cs, ncx, ncy, nsub, cell_of, cell_start, column_start, &
                         cell_members, xs, ys, place)
 end subroutine build_cells
 
@@ -90,13 +93,15 @@ subroutine build_strips(cs, support, ncx, ncy, cell_start, nstrip, strip_first, 
 end subroutine build_strips
 
 ! The pair sums straight from the cells (no neighbour list): nt targets among the n binned
-! particles; status -2 when the cells are too small for the support.
+! particles; status -2 when the cells are too small for the support, -3 when they are not
+! cut into columns_per_cell columns (build_cells).
 subroutine pair_sums(nt, n, ncol, nstrip, nts, ntl, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
                      column_start, u, v, vol, family, dims, hs, strip_first, with_velocity, with_viscous, &
                      h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: pair_sums_impl => pair_sums
+  use binning, only: columns_per_cell
   implicit none
   integer(c_int), intent(in) :: nt, n, ncol, nstrip, nts, ntl, ncx, ncy, family, dims, with_velocity, with_viscous
   real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), hs
@@ -104,6 +109,8 @@ subroutine pair_sums(nt, n, ncol, nstrip, nts, ntl, xs, ys, cell_members, xmin, 
   real(c_double), intent(inout) :: h(nt), dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
   integer(c_int), intent(out) :: status
+  status = -3
+  if (ncol /= columns_per_cell * ncx * ncy + 1) return
   call pair_sums_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, &
                       make_kernel(family, dims, hs), nstrip, strip_first, with_velocity /= 0, &
                       with_viscous /= 0, nts, ntl, h, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv, status)
@@ -660,12 +667,15 @@ subroutine add_artificial_viscosity(nt, n, ncol, nstrip, xs, ys, cell_members, x
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use kernels, only: make_kernel
   use kernel_sums, only: av_impl => artificial_viscosity_sums
+  use binning, only: columns_per_cell
   implicit none
   integer(c_int), intent(in) :: nt, n, ncol, nstrip, ncx, ncy, family, dims
   real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, u(n), v(n), vol(n), h(n), c(n), hs, alpha, eps
   integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
   integer(c_int), intent(out) :: status
+  status = -3
+  if (ncol /= columns_per_cell * ncx * ncy + 1) return
   call av_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, column_start, u, v, vol, h, c, &
                make_kernel(family, dims, hs), nstrip, strip_first, alpha, eps, ax, ay, status)
 end subroutine add_artificial_viscosity

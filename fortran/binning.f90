@@ -1,5 +1,5 @@
-!> Neighbour binning: cell lists of side about a third of the kernel support, built by
-!> a counting sort, and neighbour lists that hold every pair once, in slots of one array.
+!> Neighbour binning: cell lists of a fraction of the kernel support, built by a counting
+!> sort, and neighbour lists that hold every pair once, in slots of one array.
 !>
 !> Particles are binned on a regular grid of `ncx * ncy` cells (ncy = 1 in 1-D,
 !> where every y is zero).  `cell_start(c) .. cell_start(c+1)-1` indexes the
@@ -12,10 +12,13 @@
 !> pair one cell further apart) make the searched block 7 x 7 cells, 5.4 support^2
 !> instead of the 9 support^2 of 3 x 3 full cells: 40 % fewer distance tests (in 1-D
 !> 2.3 instead of 3 supports).  Measured at 1e5 particles in 2-D (B = 4): full cells
-!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7.  The pair sums
-!> (kernel_sums::sweep_cells) bin at half the support instead (engine.SUMS_CELLS_PER_SUPPORT):
-!> they clip each row of their search to columns of an eighth of a cell, so that a taller
-!> row adds few candidates and a particle searches three rows, not four.
+!> 18.7 ms per search, halves 16.0, thirds 14.2, quarters 14.7 (the searches of the
+!> per-particle lengths and the point sums bin at a third).  The pair sums
+!> (kernel_sums::sweep_cells) and the owned-pair lists of the global length
+!> (engine.Neighbours.build) bin at half the support instead (engine.SUMS_CELLS_PER_SUPPORT),
+!> with each cell cut into columns of an eighth: the sweep clips each row of its search to
+!> columns, so that a taller row adds few candidates and a particle searches three rows,
+!> not four (the lists, which take whole cells, test 5 x 5 half cells, 6.25 support^2).
 !> Each pair is listed once, by its owner, the particle that comes first in cell order:
 !> a particle searches only the later members of its own cell and the cells after it
 !> (the rest of its row within reach and the rows above), half the block.
@@ -33,7 +36,7 @@ module binning
   integer, parameter, public :: cells_per_support = 3
   !> most contiguous ranges of cell order a search visits (one per row of the block)
   integer, parameter, public :: max_ranges = 2 * cells_per_support + 1
-  !> columns per cell (build_cells): the pair sums' rows clipped to a quarter cell
+  !> columns per cell (build_cells): the pair sums' rows clipped to an eighth of a cell
   integer, parameter, public :: columns_per_cell = 8
 
 contains

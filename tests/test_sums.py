@@ -24,18 +24,40 @@ def visc_lap(r, l, dims):
     return np.where(r < l, c * (1 - r / l), 0.0)
 
 
-def particles(rng, dims, n=500):
-    x = rng.uniform(0, 8, n)
-    y = np.zeros(n) if dims == 1 else rng.uniform(0, 3, n)
+def particles(rng, dims, n=500, layout="random", support=0.6):
+    """Random positions; or on the pair sums' column and row edges (x on multiples of an
+    eighth of their cells, y on the cell rows' edges), where the sweep's clipping of each
+    row to columns must not lose a pair; or a lattice of spacing support / 3, whose pairs at
+    r = support lie exactly on the kernels' edge."""
+    if layout == "random":
+        x = rng.uniform(0, 8, n)
+        y = np.zeros(n) if dims == 1 else rng.uniform(0, 3, n)
+    elif layout == "edges":
+        cs = engine.cell_side(support, engine.SUMS_CELLS_PER_SUPPORT)
+        nx, ny = int(8 / cs * engine.COLUMNS_PER_CELL), int(3 / cs)
+        places = nx if dims == 1 else nx * (ny + 1)
+        n = min(n, places)
+        cells = rng.choice(places, n, replace=False)
+        x = (cells % nx) * cs / engine.COLUMNS_PER_CELL
+        y = np.zeros(n) if dims == 1 else (cells // nx) * cs
+    else:
+        d = support / 3
+        if dims == 1:
+            x, y = np.arange(n) * d, np.zeros(n)
+        else:
+            k = np.arange(n)
+            x, y = (k % 25) * d, (k // 25) * d
     vol = rng.uniform(0.5, 1.5, n) * (0.02 if dims == 1 else 0.005)
     u, v = rng.normal(0, 1, n), (np.zeros(n) if dims == 1 else rng.normal(0, 1, n))
     return x, y, vol, u, v
 
 
+@pytest.mark.parametrize("layout", ["random", "edges", "lattice"])
 @pytest.mark.parametrize("dims", [1, 2])
-def test_depth_gradient_strain_and_viscous_sums_match_brute_force(rng, dims):
-    x, y, vol, u, v = particles(rng, dims)
-    n, nt, l = len(x), len(x) - 20, 0.6
+def test_depth_gradient_strain_and_viscous_sums_match_brute_force(rng, dims, layout):
+    l = 0.6
+    x, y, vol, u, v = particles(rng, dims, layout=layout, support=l)
+    n, nt = len(x), len(x) - 20
     kern = engine.Kernel("poly6", dims, l)
     nb = engine.Neighbours()
     nb.build(x, y, nt, kern.support)
@@ -178,3 +200,18 @@ def test_the_steps_one_sweep_feeds_the_terms_their_sums(rng, rheology):
         nu = 5.0 / 1000.0
         for got, want in ((sim.ax, nu * (vol * du * lap).sum(1) / h), (sim.ay, nu * (vol * dv * lap).sum(1) / h)):
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-11 * np.abs(want).max())
+
+
+def test_the_pair_sums_refuse_cells_without_columns(rng):
+    """The cell sweeps clip their rows to the binning's columns: a binning of whole cells
+    (the searches' kind, Neighbours.bin without columns) is refused, not read wrongly."""
+    x, y, vol, *_ = particles(rng, 2)
+    kern = engine.Kernel("poly6", 2, 0.6)
+    nb = engine.Neighbours()
+    nb.bin_for_sums(x, y, len(x), kern.support)
+    h = np.zeros(len(x))
+    engine.depth_sum(nb, vol, kern, h, nt=len(x))
+    assert h.min() > 0
+    nb.bin(x, y, kern.support, engine.SUMS_CELLS_PER_SUPPORT)  # the same cells, no columns
+    with pytest.raises(RuntimeError, match="no columns"):
+        engine.depth_sum(nb, vol, kern, h, nt=len(x))

@@ -101,6 +101,16 @@ def cell_side(support: float, per: int = CELLS_PER_SUPPORT) -> float:
     return support / per * (1.0 + 1.0e-12)
 
 
+def _slot_starts(slot: np.ndarray, starts: np.ndarray) -> None:
+    """starts[0] = 1 and starts[k] = 1 + slot[0] + ... + slot[k-1]: the first entries of
+    consecutive slots of the given sizes (1-based, for the core's 32-bit indices)."""
+    if int(slot.sum()) >= np.iinfo(np.int32).max:
+        raise MemoryError("candidate neighbours exceed 2**31; reduce B or the particle count")
+    starts[0] = 1
+    np.cumsum(slot, out=starts[1:])
+    starts[1:] += 1
+
+
 class Neighbours:
     """Cell lists and owned-pair lists for one particle set (with per-particle lengths, the
     skin's candidate lists, whose tails the sums sweep: build_adaptive).
@@ -152,8 +162,11 @@ class Neighbours:
             ncy = int((ymax - ymin) / cs) + 1
         return xmin, ymin, cs, ncx, ncy
 
-    def bin(self, x: np.ndarray, y: np.ndarray, support: float, per: int = CELLS_PER_SUPPORT) -> None:
-        """Sort all particles into cells of side >= support / per."""
+    def bin(self, x: np.ndarray, y: np.ndarray, support: float, per: int = CELLS_PER_SUPPORT,
+            columns: bool = False) -> None:
+        """Sort all particles into cells of side >= support / per; columns: each cell also
+        cut into COLUMNS_PER_CELL columns, its particles sorted by column (the pair sums'
+        binning, which clips its rows to columns); otherwise in index order."""
         n = len(x)
         if len(self.cell_of) != n:  # views of exactly n entries onto buffers that only grow
             self.cell_of, self.cell_members, self.place = (self._buffer(k, n, np.int32)
@@ -165,17 +178,19 @@ class Neighbours:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
             self.column_start_buf = np.zeros(COLUMNS_PER_CELL * (len(self.cell_start_buf) - 1) + 1, np.int32)
         self.cell_start = self.cell_start_buf[: ncell + 1]
-        self.column_start = self.column_start_buf[: COLUMNS_PER_CELL * ncell + 1]
+        self.nsub = COLUMNS_PER_CELL if columns else 1
+        self.column_start = self.column_start_buf[: self.nsub * ncell + 1]
         _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy, self.cell_of, self.cell_start,
-                          self.column_start, self.cell_members, self.xs, self.ys, self.place, n=n)
+                          self.column_start, self.cell_members, self.xs, self.ys, self.place, n=n, nsub=self.nsub)
         self.x, self.y, self.n, self.support = x, y, n, support
+        self.skin_usable = False  # the reach is of the last positions: skin_ready measures it again
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
         """Owned-pair lists (r < support) of all of x, y, for sums over the first nt.
         Last build's counts (kept in self.counts) size the lists, so they are usually
         gathered in one pass; forget() makes the next build count first."""
         require(x, y)
-        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT)  # the cells of the sums (bin_for_sums)
+        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT, columns=True)  # the cells of the sums (bin_for_sums)
         self._lists(nt, support)
 
     def _lists(self, nt: int, support: float) -> None:
@@ -215,7 +230,7 @@ class Neighbours:
         works from the cells alone): no neighbour lists.  owned_pairs() and pairs() list
         the pairs of this binning (at the positions binned) when asked."""
         require(x, y)
-        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT)
+        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT, columns=True)
         self.nt = nt
         self._strips(support)
         self.lists_current = False
@@ -313,9 +328,7 @@ class Neighbours:
             # one pass: slots from the last build's counts, scaled by the radii's ratio squared
             # (a list longer than its slot: the two passes below)
             slot = (1.05 * self.ccount[:n] * (radius / self.radius[:n]) ** 2).astype(np.int64) + 3
-            self.cstart[0] = 1
-            np.cumsum(slot, out=self.cstart[1:n + 1])
-            self.cstart[1:n + 1] += 1
+            _slot_starts(slot, self.cstart[: n + 1])
             if self.cstart[n] - 1 > len(self.cand):
                 self.cand = None  # its entries are not needed: freed before the larger one is made
                 self.cand = np.zeros(int(1.05 * self.cstart[n]) + 1024, np.int32)
@@ -331,12 +344,12 @@ class Neighbours:
         self._sort_candidates(n, received)
         self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
         self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
+        # at the positions of the build no particle has moved: candidate_reach's bound is
+        # radius (1 - 1e-9) exactly, without its pass over the cells
         self.reach = self._buffer("skin_reach", n, np.float64)
-        self._reach()
+        self.reach[:] = radius * (1.0 - 1e-9)
         self._skin_key, self._skin_n = self._next_key, n
         self.skin_usable = True
-        if np.any(sup[:n] > self.reach[:n]):
-            raise RuntimeError("fresh candidate lists miss a pair")  # cannot happen: reach = radius (1 - 1e-9)
         self._use_tails(nt, sup)
 
     def _mirror(self, n: int) -> np.ndarray:
@@ -352,9 +365,7 @@ class Neighbours:
                 return inc
             slot = np.maximum(np.diff(self.cstart[: n + 1]), self.ccount[:n] + inc[:n] + 3).astype(np.int64)
             fresh = np.empty(n + 1, np.int64)
-            fresh[0] = 1
-            np.cumsum(slot, out=fresh[1:])
-            fresh[1:] += 1
+            _slot_starts(slot, fresh)
             if fresh[n] - 1 > len(self.cand):
                 grown = np.zeros(int(1.05 * fresh[n]) + 1024, np.int32)
                 grown[: self.cstart[n] - 1] = self.cand[: self.cstart[n] - 1]
@@ -523,16 +534,12 @@ class Neighbours:
         return total
 
 
-def _lists(nb: Neighbours, nt: int) -> dict:
-    """Arguments of a sweep over the owned-pair lists for the first nt particles as targets
-    (the lists of the last binning, built now if the step's sums did without them)."""
-    if nt > nb.nt:
-        raise ValueError(f"neighbour lists were built for {nb.nt} targets, {nt} requested")
-    if not nb.lists_current:
-        nb._lists(nb.nt, nb.support)
-    return {"nstart": nb.nstart[: nb.n], "counts": nb.counts[: nb.n], "nbr": nb.nbr, "nt": nt, "nl": nb.n,
-            "ncap": len(nb.nbr), "nstrip": nb.nstrip, "strip_first": nb.strip_first[: nb.nstrip + 1],
-            "strip_members": nb.cell_members, "n": nb.n}
+def _check_cells(nb: Neighbours, status: int) -> None:
+    """The cell sweeps' status: the binning did not suit them (a bug in the caller)."""
+    if status == -2:
+        raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
+    if status == -3:
+        raise RuntimeError("the cells have no columns: the pair sums need Neighbours.bin_for_sums' binning")
 
 
 def _cells(nb: Neighbours) -> dict:
@@ -561,8 +568,7 @@ def pair_sums(nb: Neighbours, u, v, vol, kern: Kernel, h, dhdx, dhdy, nt, veloci
         ncol=len(nb.column_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1],
         xs=nb.xs, ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy,
         column_start=nb.column_start, cell_members=nb.cell_members, n=nb.n, **kern.args())
-    if status == -2:
-        raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
+    _check_cells(nb, status)
 
 
 def depth_sum(nb: Neighbours, vol, kern: Kernel, h, nt=None) -> None:
@@ -620,8 +626,7 @@ def artificial_viscosity(nb: Neighbours, u, v, vol, h, c, kern: Kernel, alpha: f
         ncol=len(nb.column_start), nstrip=nb.nstrip, strip_first=nb.strip_first[: nb.nstrip + 1], xs=nb.xs,
         ys=nb.ys, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs, ncx=nb.ncx, ncy=nb.ncy, column_start=nb.column_start,
         cell_members=nb.cell_members, n=nb.n, **kern.args())
-    if status == -2:
-        raise RuntimeError(f"cells of {nb.cs:g} m are smaller than support / {CELLS_PER_SUPPORT}")
+    _check_cells(nb, status)
 
 
 LENGTH_TOLERANCE = 1e-10  # |G(l) - B^D V| <= tol B^D V: l consistent with its depth to 1e-10 / D
