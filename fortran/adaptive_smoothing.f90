@@ -362,7 +362,9 @@ contains
     end do
     if (.not. by_index) return
     do k = 2, m  ! by insertion: the cell order is close to the index order (solver::sort_by_cell)
-      key = ib(k); rk = r2(k); vk = vb(k)
+      key = ib(k)
+      if (ib(k - 1) <= key) cycle  ! in place (most are): no stores (as sort_candidates' sort)
+      rk = r2(k); vk = vb(k)
       j = k - 1
       do while (j >= 1)
         if (ib(j) <= key) exit
