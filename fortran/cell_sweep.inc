@@ -11,7 +11,8 @@
     ! t's candidate ranges in the work arrays: a row, or its two pieces in two strips
     integer(lp), dimension(2 * cells_per_support + 2) :: pa, pb
     real(dp) :: fx, fy, half
-    ! added before truncating to an integer, so that int() rounds down (fx - half > -shift)
+    ! added before truncating to an integer, so that int() rounds down ((fx - half) columns_per_cell
+    ! > -shift_col)
     integer(ip), parameter :: shift = cells_per_support + 2, shift_col = columns_per_cell * shift
     real(dp) :: beyond2, dx, dy, r2, rr, w, f, va, vb, vm, du, dv, xa, ya, ua, wa, da, ca, vr, pij
     logical :: live
@@ -52,7 +53,7 @@
           do d = 0, min(reach, ncy - 1 - iy)
             half = disc_half(d, bin)
             if (half < 0.0_dp) exit
-            ! in columns (a quarter cell: build_cells) of the row's cells
+            ! in columns (an eighth of a cell: build_cells) of the row's cells
             jx0 = max(int((fx - half) * columns_per_cell + shift_col) - shift_col, &
                       columns_per_cell * (ix - reach), 0)
             jx1 = min(int((fx + half) * columns_per_cell + shift_col) - shift_col, &

@@ -82,18 +82,10 @@
     f = k%cg * (1.0_dp - q)**2 / max(r, 1.0e-30_dp * k%hs)
   end function spiky_factor
 
-  !> The spiky gradient factor from r and r^2 (as spiky_factor), with 1/r = r (1/r^2): the
-  !> division waits for r^2 only, not for the square root, so that a pair loop runs both
-  !> side by side (in the cell sweep the chain square root -> division set the pace).
-  pure elemental function spiky_factor_sq(k, r, r2) result(f)
-    type(kernel_t), intent(in) :: k
-    real(dp), intent(in) :: r, r2
-    real(dp) :: f
-
-    f = k%cg * spiky_shape_sq(k, r, r2)
-  end function spiky_factor_sq
-
-  !> spiky_factor_sq without its constant, divided by cg.
+  !> The spiky gradient factor from r and r^2 (as spiky_factor) without its constant cg
+  !> (a sweep multiplies its sums by cg once), with 1/r = r (1/r^2): the division waits for
+  !> r^2 only, not for the square root, so that a pair loop runs both side by side (in the
+  !> cell sweep the chain square root -> division set the pace).
   pure elemental function spiky_shape_sq(k, r, r2) result(f)
     type(kernel_t), intent(in) :: k
     real(dp), intent(in) :: r, r2

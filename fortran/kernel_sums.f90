@@ -63,7 +63,7 @@ contains
   !> The sums come straight from the cells, with no neighbour list: every particle t, in
   !> cell order, takes the candidates after it in the rows of its searched block (the
   !> owned half of binning::stencil_ranges' block, each row clipped to the columns
-  !> (binning::build_cells, a quarter cell) the support's disc around t reaches in it),
+  !> (binning::build_cells, an eighth of a cell) the support's disc around t reaches in it),
   !> each pair once, added to both.  Copies of the positions, volumes and
   !> velocities in cell order make each row a contiguous range, so the candidate loop
   !> runs as SIMD lanes with plain loads and stores (measured against the sweep over
