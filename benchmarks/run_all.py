@@ -239,7 +239,8 @@ def main(argv=None):
             f"{whole['date']}, study of {whole['study_date']})")
         for r in whole["runs"]:
             say(f"USGS, {r['threads']} thread(s): {r['wall_s']:.0f} s, {r['particles_final']:,} particles, "
-                f"{r['particle_steps_per_s']:.3g} particle-steps/s (other processes {r['other_cores']:.2f} cores)")
+                f"{r['particle_steps_per_s']:.3g} particle-steps/s (other processes "
+                f"{'not measured' if r.get('other_cores') is None else format(r['other_cores'], '.2f') + ' cores'})")
         for st in whole["study"]:
             say(f"parametric study, jobs {st['jobs']}: {st['wall_s']:.0f} s ({st['runs']} runs)")
     total = time.perf_counter() - t_all
