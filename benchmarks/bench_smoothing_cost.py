@@ -3,12 +3,10 @@
 
 The 2-D frictionless plane of bench_throughput (bench_common.plane_scene, B = 4) at each N,
 one thread, under `smoothing = 'global'` and `'particle'`: the mean step over SUSTAINED
-consecutive steps (what a run pays: the per-particle lists are rebuilt on some steps, every
-few steps on this spreading plane, and a best block of a few steps may hold none; the ratio
-is of these means), the best block beside it, and for the per-particle step the time of its
-compiled phases (the skin's reach, each particle's length by Newton on its own depth sum,
-the owned-pair lists, the pair sums), from timers around the driver's calls (their mean per
-step over the sustained steps).
+consecutive steps (the ratio is of these means), the best block beside it, and for the
+per-particle step the time of its compiled phases (each particle's length by Newton on its
+own depth sum, the cells' reach, the pair sums), from timers around the driver's calls
+(their mean per step over the sustained steps).
 
 Writes benchmarks/results/smoothing_cost.json.
 Usage: python benchmarks/bench_smoothing_cost.py [--n 10000 100000]
@@ -22,9 +20,9 @@ import time
 
 from bench_common import best_of, markdown_table, plane_scene, say, steps_for, write_record
 
-PHASES = {"skin_ready": "skin: reach of the lists", "particle_lengths": "lengths (Newton on each depth sum)",
-          "build_adaptive": "owned-pair lists", "adaptive_pair_sums": "pair sums"}
-ON_NEIGHBOURS = ("skin_ready", "build_adaptive")  # methods of engine.Neighbours, the rest functions of engine
+PHASES = {"particle_lengths": "lengths (Newton on each depth sum)", "adaptive_reach": "the cells' reach",
+          "adaptive_pair_sums": "pair sums"}
+ON_NEIGHBOURS = ("adaptive_reach",)  # methods of engine.Neighbours, the rest functions of engine
 SUSTAINED = 40  # consecutive steps of the mean
 
 

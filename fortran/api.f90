@@ -502,128 +502,97 @@ subroutine fold_peak_fields(n, x, y, vol, u, v, family, dims, hs, nl, lengths, s
                  j0, j1, bed, nb, pad, nbi, nbj, blocks, min_depth, c, h_max, speed_max, load_max)
 end subroutine fold_peak_fields
 
-! One smoothing length per particle (adaptive_smoothing).
-subroutine particle_lengths(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, &
-                            family, dims, b, l_cap, tol, max_iter, mode, nl, x, y, cstart, ccount, ncand, cand, &
-                            reach, l, h, omega, status)
-  ! mode: adaptive_smoothing::GATHER_CELLS, _INDEX or _LISTS; with _LISTS the gathers read
-  ! the skin's candidate lists where they reach (x, y, cstart, ccount, cand, reach of nl = n
-  ! particles; else arrays of length 1, not read)
+! One smoothing length per particle (adaptive_smoothing): the lengths by Newton on each
+! particle's own depth sum over the chords of its support in the cells (nsub columns a cell,
+! ncol = nsub ncx ncy + 1 entries of column_start).
+subroutine particle_lengths(nt, n, ncol, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, vol, &
+                            family, dims, b, l_cap, tol, max_iter, l, h, omega, status)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, lengths_impl => particle_lengths
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncx, ncy, family, dims, max_iter, mode, nl, ncand
-  real(c_double), intent(in) :: xs(n), ys(n), cs, vol(n), b, l_cap, tol, x(nl), y(nl), reach(nl)
-  integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
-  integer(c_int), intent(in) :: cstart(nl), ccount(nl), cand(ncand)
+  integer(c_int), intent(in) :: nt, n, ncol, ncx, ncy, nsub, family, dims, max_iter
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, vol(n), b, l_cap, tol
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol)
   real(c_double), intent(inout) :: l(n), h(nt), omega(nt)
   integer(c_int), intent(inout) :: status(nt)
-  call lengths_impl(nt, n, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, vol, &
-                    make_shape(family, dims), b, l_cap, tol, max_iter, int(mode), x, y, cstart, ccount, cand, &
-                    reach, l, h, omega, status)
+  call lengths_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, vol, &
+                    make_shape(family, dims), b, l_cap, tol, max_iter, l, h, omega, status)
 end subroutine particle_lengths
 
+! The reach of each cell for the per-particle pair sweeps (adaptive_smoothing::cell_reach).
+subroutine cell_reach(n, ncell, sup, cell_members, cs, ncx, ncy, cell_start, reach)
+  use, intrinsic :: iso_c_binding, only: c_int, c_double
+  use adaptive_smoothing, only: reach_impl => cell_reach
+  implicit none
+  integer(c_int), intent(in) :: n, ncell, ncx, ncy, cell_members(n), cell_start(ncell + 1)
+  real(c_double), intent(in) :: sup(n), cs
+  real(c_double), intent(inout) :: reach(ncell)
+  call reach_impl(n, sup, cell_members, cs, ncx, ncy, cell_start, reach)
+end subroutine cell_reach
+
 subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                                   sup, owned_only, presized, cap, nstart, nbr, counts, needed, ntot)
+                                   sup, cap, nstart, nbr, counts, needed, ntot)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: list_impl => adaptive_neighbour_list
   implicit none
-  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap, owned_only, presized
+  integer(c_int), intent(in) :: n, nt, ncx, ncy, cap
   real(c_double), intent(in) :: xs(n), ys(n), cs, sup(n)
   integer(c_int), intent(in) :: place(n), cell_of(n), cell_start(ncx * ncy + 1), cell_members(n)
   integer(c_int), intent(inout) :: nstart(n + 1), counts(n), nbr(cap)
   integer(c_int), intent(out) :: needed, ntot
   call list_impl(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
-                 sup, owned_only /= 0, presized /= 0, cap, nstart, nbr, counts, needed, ntot)
+                 sup, cap, nstart, nbr, counts, needed, ntot)
 end subroutine adaptive_neighbour_list
 
-! The skin's candidate lists (adaptive_smoothing): made symmetric, sorted to index order
-! with their tails, and how far each still reaches.
-subroutine sort_candidates(n, ncand, cstart, ccount, run, cand, tstart, tcount)
-  use, intrinsic :: iso_c_binding, only: c_int
-  use adaptive_smoothing, only: sort_impl => sort_candidates
-  implicit none
-  integer(c_int), intent(in) :: n, ncand, cstart(n), ccount(n), run(n)
-  integer(c_int), intent(inout) :: cand(ncand), tstart(n), tcount(n)
-  call sort_impl(n, cstart, ccount, run, cand, tstart, tcount)
-end subroutine sort_candidates
-
-subroutine mirror_candidates(n, ncand, counted, cstart, ccount, cand, inc, marked, over)
-  ! marked: flags (0/1), the lists holding a mark (kept for a call with counted)
-  use, intrinsic :: iso_c_binding, only: c_int
-  use adaptive_smoothing, only: mirror_impl => mirror_candidates
-  implicit none
-  integer(c_int), intent(in) :: n, ncand, counted, cstart(n + 1)
-  integer(c_int), intent(inout) :: ccount(n), cand(ncand), inc(n), marked(n)
-  integer(c_int), intent(out) :: over
-  logical, allocatable :: flags(:)
-  flags = marked /= 0
-  call mirror_impl(n, counted /= 0, cstart, ccount, cand, inc, flags, over)
-  marked = merge(1, 0, flags)
-end subroutine mirror_candidates
-
-subroutine spread_candidates(n, ncand, cstart, fresh, ccount, cand)
-  use, intrinsic :: iso_c_binding, only: c_int
-  use adaptive_smoothing, only: spread_impl => spread_candidates
-  implicit none
-  integer(c_int), intent(in) :: n, ncand, cstart(n), fresh(n), ccount(n)
-  integer(c_int), intent(inout) :: cand(ncand)
-  call spread_impl(n, cstart, fresh, ccount, cand)
-end subroutine spread_candidates
-
-subroutine candidate_reach(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
-  use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use adaptive_smoothing, only: reach_impl => candidate_reach
-  implicit none
-  integer(c_int), intent(in) :: n, cell_of(n), ncx, ncy
-  real(c_double), intent(in) :: x(n), y(n), x0(n), y0(n), radius(n), rc, cs
-  real(c_double), intent(inout) :: reach(n)
-  call reach_impl(n, x, y, x0, y0, radius, rc, cell_of, cs, ncx, ncy, reach)
-end subroutine candidate_reach
-
-subroutine adaptive_pair_sums(nt, n, ncap, nstrip, nts, ntl, x, y, u, v, vol, l, omega, family, dims, nstart, &
-                              counts, nbr, strip_first, strip_members, with_velocity, with_viscous, dhdx, dhdy, &
-                              gxx, gxy, gyx, gyy, lu, lv)
+! The per-particle pair sums over the cells (adaptive_smoothing), each from the cells of the
+! last binning, their reach (cell_reach) and strips at least the largest reach high.
+subroutine adaptive_pair_sums(nt, n, ncol, ncell, nstrip, nts, ntl, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                              nsub, column_start, reach, u, v, vol, l, omega, family, dims, strip_first, &
+                              with_velocity, with_viscous, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, sums_impl => adaptive_pair_sums
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, nstrip, nts, ntl, family, dims, with_velocity, with_viscous
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), omega(n)
-  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nt, n, ncol, ncell, nstrip, nts, ntl, ncx, ncy, nsub, family, dims
+  integer(c_int), intent(in) :: with_velocity, with_viscous
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, reach(ncell), u(n), v(n), vol(n), l(n), omega(n)
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: dhdx(nt), dhdy(nt)
   real(c_double), intent(inout) :: gxx(nts), gxy(nts), gyx(nts), gyy(nts), lu(ntl), lv(ntl)
-  call sums_impl(nt, n, x, y, u, v, vol, l, omega, make_shape(family, dims), nstart, counts, nbr, nstrip, &
-                 strip_first, &
-                 strip_members, with_velocity /= 0, with_viscous /= 0, nts, ntl, dhdx, dhdy, &
-                 gxx, gxy, gyx, gyy, lu, lv)
+  call sums_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, reach, u, v, vol, l, &
+                 omega, make_shape(family, dims), nstrip, strip_first, with_velocity /= 0, with_viscous /= 0, &
+                 nts, ntl, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv)
 end subroutine adaptive_pair_sums
 
-subroutine adaptive_pressure_sums(nt, nown, n, ncap, nstrip, x, y, vol, l, omega, pxx, pxy, pyy, family, dims, &
-                                  nstart, counts, nbr, strip_first, strip_members, ax, ay)
+subroutine adaptive_pressure_sums(nt, nown, n, ncol, ncell, nstrip, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                                  nsub, column_start, reach, vol, l, omega, pxx, pxy, pyy, family, dims, strip_first, &
+                                  ax, ay)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, pressure_impl => adaptive_pressure_sums
   implicit none
-  integer(c_int), intent(in) :: nt, nown, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), vol(n), l(n), omega(n), pxx(n), pxy(n), pyy(n)
-  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nt, nown, n, ncol, ncell, nstrip, ncx, ncy, nsub, family, dims
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, reach(ncell), vol(n), l(n), omega(n)
+  real(c_double), intent(in) :: pxx(n), pxy(n), pyy(n)
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call pressure_impl(nt, nown, n, x, y, vol, l, omega, pxx, pxy, pyy, make_shape(family, dims), nstart, counts, nbr, &
-                     nstrip, strip_first, strip_members, ax, ay)
+  call pressure_impl(nt, nown, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, reach, vol, &
+                     l, omega, pxx, pxy, pyy, make_shape(family, dims), nstrip, strip_first, ax, ay)
 end subroutine adaptive_pressure_sums
 
-subroutine adaptive_artificial_viscosity(nt, n, ncap, nstrip, x, y, u, v, vol, l, h, c, alpha, eps, family, dims, &
-                                         nstart, counts, nbr, strip_first, strip_members, ax, ay)
+subroutine adaptive_artificial_viscosity(nt, n, ncol, ncell, nstrip, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, &
+                                         nsub, column_start, reach, u, v, vol, l, h, c, alpha, eps, family, dims, &
+                                         strip_first, ax, ay)
   ! Monaghan-type artificial viscosity with per-particle lengths, pair-symmetric (l_ij and
   ! the kernels' mean; adaptive_smoothing::adaptive_artificial_viscosity), added to ax, ay.
   use, intrinsic :: iso_c_binding, only: c_int, c_double
   use adaptive_smoothing, only: make_shape, av_impl => adaptive_artificial_viscosity
   implicit none
-  integer(c_int), intent(in) :: nt, n, ncap, nstrip, family, dims
-  real(c_double), intent(in) :: x(n), y(n), u(n), v(n), vol(n), l(n), h(n), c(n), alpha, eps
-  integer(c_int), intent(in) :: nstart(n), counts(n), nbr(ncap), strip_first(nstrip + 1), strip_members(n)
+  integer(c_int), intent(in) :: nt, n, ncol, ncell, nstrip, ncx, ncy, nsub, family, dims
+  real(c_double), intent(in) :: xs(n), ys(n), xmin, ymin, cs, reach(ncell), u(n), v(n), vol(n), l(n), h(n), c(n)
+  real(c_double), intent(in) :: alpha, eps
+  integer(c_int), intent(in) :: cell_members(n), column_start(ncol), strip_first(nstrip + 1)
   real(c_double), intent(inout) :: ax(nt), ay(nt)
-  call av_impl(nt, n, x, y, u, v, vol, l, h, c, alpha, eps, make_shape(family, dims), nstart, counts, nbr, nstrip, &
-               strip_first, strip_members, ax, ay)
+  call av_impl(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, reach, u, v, vol, l, h, &
+               c, alpha, eps, make_shape(family, dims), nstrip, strip_first, ax, ay)
 end subroutine adaptive_artificial_viscosity
 
 subroutine earth_pressure_tensor(n, gn, kx, ky, ex, ey, pxx, pxy, pyy)

@@ -22,6 +22,8 @@ module kernel_sums
   private
   public :: pair_sums, artificial_viscosity_sums, velocity_gradient_from_sums, add_viscous_acceleration
   public :: fluid_mean_depth, depth_at_points
+  ! the cell sweeps' layout and helpers, shared with adaptive_smoothing's sweeps
+  public :: reserve, lane_sum, lanes, pad
 
   ! Work arrays of pair_sums in cell order, kept between calls so that a step does not
   ! allocate (and fault in) fresh pages: positions, volumes and velocities (padded by a

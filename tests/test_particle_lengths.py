@@ -30,10 +30,11 @@ def cloud():
     u, v = rng.normal(size=n), rng.normal(size=n)
     kern = engine.Kernel("poly6", 2, 0.6)
     nb = engine.Neighbours()
-    nb.bin(x, y, kern.support)
+    nb.bin_for_adaptive_sums(x, y, n, kern.support)
     l, h, omega, status = np.full(n, 0.6), np.zeros(n), np.zeros(n), np.zeros(n, np.int32)
     engine.particle_lengths(nb, vol, kern, B, l, h, omega, status, n, 10.0)
     kern.lengths = l
+    nb.adaptive_reach(l.copy())
     nb.build_adaptive(n, l.copy())
     sums = {"dhdx": np.zeros(n), "dhdy": np.zeros(n), "grad": tuple(np.zeros(n) for _ in range(4)),
             "lap": (np.zeros(n), np.zeros(n))}
@@ -157,7 +158,7 @@ def test_artificial_viscosity_equals_brute_force_and_conserves_momentum(cloud):
 
 
 def test_artificial_viscosity_at_equal_lengths_is_the_global_form(cloud):
-    """With every l_i = 0.6 m the per-particle term over the lists by the larger support equals
+    """With every l_i = 0.6 m the per-particle term over the cells equals
     the global length's (kernel_sums::artificial_viscosity_sums, straight from the cells, an
     independent implementation) to 1e-12 of the largest acceleration."""
     c = cloud
@@ -165,8 +166,8 @@ def test_artificial_viscosity_at_equal_lengths_is_the_global_form(cloud):
     wave = _wave_speeds(c)
     l = np.full(n, c["kern"].hs)
     nb = engine.Neighbours()
-    nb.bin(c["x"], c["y"], c["kern"].support)
-    nb.build_adaptive(n, l)
+    nb.bin_for_adaptive_sums(c["x"], c["y"], n, c["kern"].support)
+    nb.adaptive_reach(l)
     ax, ay = _particle_av(nb, c, c["u"], c["v"], l, wave, n)
     glob = engine.Neighbours()
     glob.build(c["x"], c["y"], n, c["kern"].support)
@@ -202,10 +203,10 @@ def test_artificial_viscosity_is_identical_on_1_and_2_threads():
     vol = 0.02 * (1 + 2 * np.exp(-((x - 10) ** 2) / 8)) * rng.uniform(0.5, 1.5, n)
     c = {"vol": vol, "kern": engine.Kernel("poly6", 2, 0.6), "h": np.zeros(n)}
     nb = engine.Neighbours()
-    nb.bin(x, y, c["kern"].support)
+    nb.bin_for_adaptive_sums(x, y, n, c["kern"].support)
     l = np.full(n, 0.6)
     engine.particle_lengths(nb, vol, c["kern"], B, l, c["h"], np.zeros(n), np.zeros(n, np.int32), n, 10.0)
-    nb.build_adaptive(n, l.copy())
+    nb.adaptive_reach(l.copy())
     u, v = rng.normal(size=n), rng.normal(size=n)
     out = []
     for threads in (1, 2):

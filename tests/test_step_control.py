@@ -99,10 +99,10 @@ def test_a_retried_step_with_per_particle_lengths_and_earth_pressure_restores_ev
     """A 2-D granular layer with per-particle lengths and earth pressure, its step made
     non-finite at the accelerations after the drift (when the lengths, k_x and k_y have
     already moved on): the retry with half the step equals a clean half step in every
-    particle array: the lengths to the bit, the rest within 1e-14 of each array's scale
-    (the retry evaluates the step's start again, its lengths' Newton step from converged
-    lengths moving the depths at round-off; with the lengths not restored the retry started
-    from the drifted state's lengths: up to 7e-11)."""
+    particle array within 1e-14 of each array's scale (the retry evaluates the step's start
+    again, its lengths' Newton step from converged lengths, over chords of another radius,
+    moving the lengths and depths at round-off: 3e-16 of the largest length; with the
+    lengths not restored the retry started from the drifted state's lengths: up to 7e-11)."""
     from conftest import make_scene
     sc = make_scene(scene={"dims": 2, "t_end": 1.0}, material={"rheology": "voellmy", "phi_bed": 20.0, "xi": 500.0, "earth_pressure": True,
                                                   "phi_int": 32.0, "stiffness": 200.0},
@@ -119,7 +119,6 @@ def test_a_retried_step_with_per_particle_lengths_and_earth_pressure_restores_ev
     sim = Simulation(sc)
     assert sim.step() == 0.5 * dt_full and sim.rejected == 1
     nf = sim.p.n_fluid
-    np.testing.assert_array_equal(sim.p.l[:nf], halved.p.l[:nf])
     for name in sim.p.array_names():
         got, want = getattr(sim.p, name)[:nf], getattr(halved.p, name)[:nf]
         assert np.max(np.abs(got - want)) <= 1e-14 * max(1.0, float(np.max(np.abs(want)))), name

@@ -101,19 +101,9 @@ def cell_side(support: float, per: int = CELLS_PER_SUPPORT) -> float:
     return support / per * (1.0 + 1.0e-12)
 
 
-def _slot_starts(slot: np.ndarray, starts: np.ndarray) -> None:
-    """starts[0] = 1 and starts[k] = 1 + slot[0] + ... + slot[k-1]: the first entries of
-    consecutive slots of the given sizes (1-based, for the core's 32-bit indices)."""
-    if int(slot.sum()) >= np.iinfo(np.int32).max:
-        raise MemoryError("candidate neighbours exceed 2**31; reduce B or the particle count")
-    starts[0] = 1
-    np.cumsum(slot, out=starts[1:])
-    starts[1:] += 1
-
-
 class Neighbours:
     """Cell lists and owned-pair lists for one particle set (with per-particle lengths, the
-    skin's candidate lists, whose tails the sums sweep: build_adaptive).
+    cells and their reach for the adaptive sums: bin_for_adaptive_sums, adaptive_reach).
 
     Every particle (targets, ghosts and periodic copies alike) lists the particles after
     it in cell order within the support, so each pair is listed once, by its owner:
@@ -141,13 +131,7 @@ class Neighbours:
         self.nt = 0
         self._ntot = 0
         self.lists_current = False  # the lists describe the particles binned last
-        self._skin_key = self._next_key = None  # the skin's candidate lists (build_adaptive)
-        self._skin_n = 0
-        self.skin_usable = False
-        self.cand = np.zeros(1024, np.int32)
-        self._widen = np.ones(0)
-        self._tail_lists = False  # the sums' lists are the skin's tails (tstart, tcount in cand)
-        self.skin_builds = self.skin_rebuilds_short = 0  # candidate builds, and those because a list fell short
+        self.reach_current = False  # cell_reach holds the reach of the cells binned last (adaptive_reach)
 
     def _grid(self, x, y, support, per):
         cs = cell_side(support, per)
@@ -183,7 +167,7 @@ class Neighbours:
         _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy, self.cell_of, self.cell_start,
                           self.column_start, self.cell_members, self.xs, self.ys, self.place, n=n, nsub=self.nsub)
         self.x, self.y, self.n, self.support = x, y, n, support
-        self.skin_usable = False  # the reach is of the last positions: skin_ready measures it again
+        self.reach_current = False  # the cells changed: adaptive_reach measures their reach again
 
     def build(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
         """Owned-pair lists (r < support) of all of x, y, for sums over the first nt.
@@ -221,7 +205,6 @@ class Neighbours:
                 break
             self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)  # the counts are known now
         self.nt, self.ntot = nt, int(ntot)
-        self._tail_lists = False
         self._strips(support)
         self.lists_current = True
 
@@ -235,188 +218,62 @@ class Neighbours:
         self._strips(support)
         self.lists_current = False
 
-    def build_adaptive(self, nt: int, sup: np.ndarray, skin: bool = False) -> None:
-        """Owned-pair lists for per-particle supports sup (adaptive_smoothing): a pair is
-        listed once, by the particle with the larger support, when r is below it; the set
-        binned last (bin) with cells from a reference support.  With skin, the candidate
-        lists' tails instead (reused while skin_ready found them reaching, else built anew
-        from the cells), each pair by its lower index: the same pairs and sums to the bit
-        whether kept or built anew."""
+    def bin_for_adaptive_sums(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
+        """Cells (of the reference support, with columns) for per-particle lengths: the
+        lengths' sums (particle_lengths) and, once adaptive_reach has measured each cell's
+        reach from the lengths, the pair sums of the first nt (no neighbour lists)."""
+        require(x, y)
+        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT, columns=True)
+        self.nt = nt
+        self.lists_current = False
+
+    def adaptive_reach(self, sup: np.ndarray) -> None:
+        """Each cell's reach for per-particle supports sup (adaptive_smoothing::cell_reach:
+        the largest support whose disc meets the cell; each particle sweeps the candidates
+        after it within its cell's), and strips as high as the largest (binning::build_strips),
+        for the adaptive pair sums of the set binned last."""
+        require(sup)
+        n, ncell = self.n, self.ncx * self.ncy
+        self.sup = self._buffer("sup", max(n, 1), np.float64)
+        self.sup[:n] = sup[:n]
+        self.cell_reach = self._buffer("cell_reach", ncell, np.float64)
+        _core.cell_reach(self.sup[:n], self.cell_members, self.cs, self.ncx, self.ncy, self.cell_start,
+                         self.cell_reach, n=n, ncell=ncell)
+        # a little over the largest reach: the sweeps widen each chord by 1e-6 cells
+        self._strips(float(self.cell_reach.max()) * (1.0 + 1e-9) + 1e-5 * self.cs if n else self.cs)
+        self.reach_current = True
+
+    def build_adaptive(self, nt: int, sup: np.ndarray) -> None:
+        """Owned-pair lists for per-particle supports sup (adaptive_smoothing::
+        adaptive_neighbour_list), for owned_pairs and pairs (tests and diagnostics; the step's
+        sums sweep the cells): a pair is listed once, by the particle with the larger support,
+        when r is below it; the set binned last (bin)."""
         require(sup)
         n = self.n
-        if skin:
-            self._skin_lists(nt, sup)
-        else:
-            self._tail_lists = False
-            self.nstart = self._buffer("nstart", n + 1, np.int32)
-            self.counts = self._buffer("counts", max(n, 1), np.int32)
-            self.nbr, ntot = self._scan(nt, sup, True, self.nstart, self.counts, self.nbr)
-            self.nt, self.ntot = nt, ntot
-        self.lists_current = True
-        nfirst = max(self.ncx, self.ncy) + 2
-        if len(self.strip_first) < nfirst:
-            self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
-        # strips as high as the largest support (binning::build_strips), summed in three colours
-        self.nstrip = int(_core.build_strips(self.cs, float(sup.max()) if n else self.cs, self.ncx, self.ncy,
-                                             self.cell_start, self.strip_first, nfirst=len(self.strip_first)))
-
-    def _scan(self, nt: int, radius: np.ndarray, owned_only: bool, start, counts, out, presized=False):
-        """adaptive_neighbour_list into start, counts and out (replaced by a larger array
-        when too small); returns (out, number of entries).  presized: one pass into the
-        slots of start (and out) given; returns (out, -1) if a list is longer than its slot."""
-        n = self.n
+        self.nstart = self._buffer("nstart", n + 1, np.int32)
+        self.counts = self._buffer("counts", max(n, 1), np.int32)
         while True:
             needed, ntot = _core.adaptive_neighbour_list(nt, self.xs, self.ys, self.place, self.cell_of, self.cs,
                                                          self.ncx, self.ncy, self.cell_start, self.cell_members,
-                                                         radius[:n], int(owned_only), int(presized), start, out,
-                                                         counts[:n], n=n, cap=len(out))
-            if presized:  # needed: the number of lists longer than their slot
-                return out, (-1 if needed else int(ntot))
+                                                         sup[:n], self.nstart, self.nbr, self.counts[:n],
+                                                         n=n, cap=len(self.nbr))
             if ntot < 0:
                 raise MemoryError("neighbour pairs exceed 2**31; reduce B or the particle count")
-            if needed <= len(out):
-                return out, int(ntot)
-            out = np.zeros(int(needed * 1.1) + 1024, np.int32)
+            if needed <= len(self.nbr):
+                break
+            self.nbr = np.zeros(int(needed * 1.1) + 1024, np.int32)
+        self.nt, self.ntot = nt, int(ntot)
+        self.lists_current = True
 
-    # The skin (a Verlet list): candidate lists of every particle within SKIN times its
-    # support when built, made symmetric (b listed for a iff within either's radius), in
-    # index order, kept while they still hold every neighbour within the support
-    # (candidate_reach: exact, whatever the particles did); each step's lengths gather from
-    # them and its sums sweep their tails (the candidates b > a: each pair owned by its
-    # lower index), equal to the bit to lists built from the cells that step.  1.2
-    # measured best (docs/performance.md).
-    SKIN = 1.2
-    WIDEN, WIDEN_MAX = 1.25, 2.0  # a list that fell short: its skin widened by WIDEN, up to WIDEN_MAX times
-
-    def _skin_widen(self, n: int) -> np.ndarray:
-        """Each particle's skin factor over SKIN (1 for a new particle set)."""
-        if len(self._widen) != n:
-            self._widen = np.ones(n)
-        return self._widen
-
-    def skin_ready(self, key) -> bool:
-        """Whether the candidate lists serve the set binned last (the same particles and
-        periodic copies as when built: key equal, and not forgotten since), and if so each
-        particle's reach now.  The next skin build records key as its set's."""
-        self._next_key = key
-        if self._skin_key is None or key != self._skin_key or self.n != self._skin_n:
-            self._skin_key = None
-            self.skin_usable = False
-            return False
-        self._reach()
-        self.skin_usable = True
-        return True
-
-    def _skin_lists(self, nt: int, sup: np.ndarray) -> None:
-        n = self.n
-        widen = self._skin_widen(n)
-        if self.skin_usable:
-            fell = sup[:n] > self.reach[:n]
-            if not fell.any():
-                self._use_tails(nt, sup)
-                return
-            self.skin_rebuilds_short += 1
-            # the lists that fell short are those of particles moving against their
-            # neighbours (a front): theirs get a wider skin, the rest keep theirs
-            widen[fell] = np.minimum(self.WIDEN * widen[fell], self.WIDEN_MAX)
-        self.skin_builds += 1
-        radius = sup[:n] * self.SKIN * widen
-        self.cstart = self._buffer("cstart", n + 1, np.int32)
-        self.ccount = self._buffer("ccount", max(n, 1), np.int32)
-        kept = False
-        if self._skin_n == n:
-            # one pass: slots from the last build's counts, scaled by the radii's ratio squared
-            # (a list longer than its slot: the two passes below)
-            slot = (1.05 * self.ccount[:n] * (radius / self.radius[:n]) ** 2).astype(np.int64) + 3
-            _slot_starts(slot, self.cstart[: n + 1])
-            if self.cstart[n] - 1 > len(self.cand):
-                self.cand = None  # its entries are not needed: freed before the larger one is made
-                self.cand = np.zeros(int(1.05 * self.cstart[n]) + 1024, np.int32)
-            self.cand, ntot = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand, presized=True)
-            kept = ntot >= 0
-        if not kept:
-            if len(self.cand) > 1024:  # counted first: the larger buffer is made after this one is freed
-                self.cand = np.zeros(1024, np.int32)
-            self.cand, _ = self._scan(nt, radius, False, self.cstart, self.ccount, self.cand)
-        received = self._mirror(n)
-        self.radius = self._buffer("skin_radius", n, np.float64)
-        self.radius[:] = radius
-        self._sort_candidates(n, received)
-        self.x0, self.y0 = self._buffer("skin_x0", n, np.float64), self._buffer("skin_y0", n, np.float64)
-        self.x0[:], self.y0[:] = self.x[:n], self.y[:n]
-        # at the positions of the build no particle has moved: candidate_reach's bound is
-        # radius (1 - 1e-9) exactly, without its pass over the cells
-        self.reach = self._buffer("skin_reach", n, np.float64)
-        self.reach[:] = radius * (1.0 - 1e-9)
-        self._skin_key, self._skin_n = self._next_key, n
-        self.skin_usable = True
-        self._use_tails(nt, sup)
-
-    def _mirror(self, n: int) -> np.ndarray:
-        """The candidate relation made symmetric (mirror_candidates), the lists spread into
-        larger slots first where the entries they receive do not fit; returns how many
-        entries each list received (appended last)."""
-        inc = self._buffer("skin_inc", max(n, 1), np.int32)
-        marked = self._buffer("skin_marked", max(n, 1), np.int32)
-        for counted in range(2):  # counted: the second call has inc and marked from the first
-            over = _core.mirror_candidates(counted, self.cstart[: n + 1], self.ccount[:n], self.cand, inc[:n],
-                                           marked[:n], n=n, ncand=len(self.cand))
-            if not over:
-                return inc
-            slot = np.maximum(np.diff(self.cstart[: n + 1]), self.ccount[:n] + inc[:n] + 3).astype(np.int64)
-            fresh = np.empty(n + 1, np.int64)
-            _slot_starts(slot, fresh)
-            if fresh[n] - 1 > len(self.cand):
-                grown = np.zeros(int(1.05 * fresh[n]) + 1024, np.int32)
-                grown[: self.cstart[n] - 1] = self.cand[: self.cstart[n] - 1]
-                self.cand = grown
-            _core.spread_candidates(self.cstart[:n], fresh[:n].astype(np.int32), self.ccount[:n], self.cand, n=n,
-                                    ncand=len(self.cand))
-            self.cstart[: n + 1] = fresh
-        raise RuntimeError("candidate lists spread into larger slots still lack room")  # cannot happen
-
-    def _sort_candidates(self, n: int, run: np.ndarray | None = None) -> None:
-        """The candidate lists in index order, and their tails (sort_candidates); run: the
-        entries each list received from _mirror, last in it."""
-        self.tstart = self._buffer("skin_tstart", max(n, 1), np.int32)
-        self.tcount = self._buffer("skin_tcount", max(n, 1), np.int32)
-        if run is None:
-            run = np.zeros(max(n, 1), np.int32)
-        _core.sort_candidates(self.cstart[:n], self.ccount[:n], run[:n], self.cand, self.tstart[:n],
-                              self.tcount[:n], n=n, ncand=len(self.cand))
-
-    def _reach(self) -> None:
-        """How far each candidate list still holds every neighbour (candidate_reach), the
-        fine boxes over the reference support's skin."""
-        _core.candidate_reach(self.x, self.y, self.x0, self.y0, self.radius, self.SKIN * self.support, self.cell_of,
-                              self.cs, self.ncx, self.ncy, self.reach, n=self.n)
-
-    def _use_tails(self, nt: int, sup: np.ndarray) -> None:
-        """The sums take the candidates' tails, each pair owned by its lower index and
-        summed where r < the larger support (every such pair is in the tail while each
-        support is within its reach: docs/physics.md)."""
-        n = self.n
-        self.sup = self._buffer("skin_sup", max(n, 1), np.float64)
-        self.sup[:n] = sup[:n]
-        self._tail_lists = True
-        self.nt, self.ntot = nt, -1  # counted by owned_pairs when asked
-
-    def owned_list_args(self) -> dict:
-        """The owned-pair lists and strips of build_adaptive, as the adaptive sums take them:
-        the skin's tails (candidates; the sums skip those beyond both supports) or the lists
-        by the larger support."""
-        n = self.n
-        start, counts, nbr = ((self.tstart, self.tcount, self.cand) if self._tail_lists
-                              else (self.nstart, self.counts, self.nbr))
-        return {"nstart": start[:n], "counts": counts[:n], "nbr": nbr, "ncap": len(nbr),
-                "nstrip": self.nstrip, "strip_first": self.strip_first[: self.nstrip + 1],
-                "strip_members": self.cell_members}
-
-    def forget_skin(self) -> None:
-        """The candidate lists no longer describe the particles (replaced or permuted)."""
-        self._skin_key = None
-        self.skin_usable = False
-        self._widen = np.ones(0)
+    def adaptive_args(self) -> dict:
+        """The cells, their reach and strips, as the adaptive pair sums take them."""
+        if not self.reach_current:
+            raise RuntimeError("the adaptive pair sums need Neighbours.adaptive_reach after the binning")
+        return {"xs": self.xs, "ys": self.ys, "cell_members": self.cell_members, "xmin": self.xmin,
+                "ymin": self.ymin, "cs": self.cs, "ncx": self.ncx, "ncy": self.ncy, "nsub": self.nsub,
+                "column_start": self.column_start, "ncol": len(self.column_start), "reach": self.cell_reach,
+                "ncell": len(self.cell_reach), "nstrip": self.nstrip,
+                "strip_first": self.strip_first[: self.nstrip + 1], "n": self.n}
 
     def _buffer(self, name: str, n: int, dtype) -> np.ndarray:
         """A view of n entries of the named buffer, grown by half when too small."""
@@ -437,79 +294,30 @@ class Neighbours:
     def forget(self) -> None:
         """Drop last build's counts (the particles were permuted or replaced)."""
         self.counts[:] = -1
-        self.forget_skin()
 
-    def permute_targets(self, order: np.ndarray, keep_skin: bool = False) -> None:
-        """Keep last build's counts in step with a permutation of the first len(order) particles
-        (and the skin's candidate lists and cells: they stay the pairs of the permuted set,
-        for sums between this and the next step, e.g. the monitor's).  keep_skin: the
-        candidate lists, renumbered and sorted again, serve the next steps too (the caller
-        knows the set is otherwise the same: no periodic copies, whose sources the
-        permutation renumbers); they are the same relation, so the sums are unchanged."""
+    def permute_targets(self, order: np.ndarray) -> None:
+        """Keep last build's counts in step with a permutation of the first len(order) particles."""
         k = len(order)
-        tails = self._tail_lists
-        keep = keep_skin and tails and self._skin_key is not None and self._skin_n == self.n
-        if tails:
-            self._permute_lists(order)
-        elif len(self.counts) >= k:
+        if len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
-        self.lists_current = tails
-        widen = self._widen
-        if keep:
-            for a in (self.x0, self.y0):
-                a[:k] = a[:k][order]
-        else:
-            self.forget_skin()
-        if len(widen) >= k:  # the skins learnt and the list lengths go with their particles
-            widen[:k] = widen[:k][order]
-            self._widen = widen
-            if not tails:
-                self.ccount[:k] = self.ccount[:k][order]
-            self.radius[:k] = self.radius[:k][order]
-
-    def _permute_lists(self, order: np.ndarray) -> None:
-        """The skin's candidate lists, strips and cells renumbered for particle i -> the
-        position of i in order (a list keeps its slot; gaps between lists are not read),
-        sorted again to index order with their tails."""
-        k, n = len(order), self.n
-        new = np.arange(1, n + 1, dtype=np.int32)
-        new[order] = np.arange(1, k + 1, dtype=np.int32)  # one-based: new[old - 1]
-        for a in (self.cstart, self.ccount, self.sup, self.place, self.cell_of):
-            a[:k] = a[:k][order]
-        end = int((self.cstart[:n] + self.ccount[:n]).max()) if n else 0
-        for first in range(0, end, 1 << 20):  # in pieces: temporaries of the whole lists were the run's peak memory
-            used = self.cand[first: min(first + (1 << 20), end)]
-            ok = (used >= 1) & (used <= n)
-            used[ok] = new[used[ok] - 1]
-        self.cell_members[:] = new[self.cell_members - 1]
-        self._sort_candidates(n)
+        self.lists_current = False
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
-        """(a, b) zero-based index arrays of the pairs owned by particles first..last-1: from
-        the skin's tails those within the larger support now (a < b), else the owned-pair
-        lists."""
+        """(a, b) zero-based index arrays of the pairs owned by particles first..last-1 (the
+        owned-pair lists of build or build_adaptive; the global length's are built when
+        the lists are not current)."""
         if not self.lists_current:
             self._lists(self.nt, self.support)
         last = self.n if last is None else last
-        start, counts, nbr = ((self.tstart, self.tcount, self.cand) if self._tail_lists
-                              else (self.nstart, self.counts, self.nbr))
-        counts = counts[first:last]
+        counts = self.counts[first:last]
         a = np.repeat(np.arange(first, last), counts)
-        start = np.repeat(start[first:last] - 1, counts)
+        start = np.repeat(self.nstart[first:last] - 1, counts)
         within = np.arange(len(a)) - np.repeat(np.cumsum(counts) - counts, counts)
-        b = nbr[start + within] - 1
-        if self._tail_lists:
-            dx, dy = self.x[a] - self.x[b], self.y[a] - self.y[b]
-            s = np.maximum(self.sup[a], self.sup[b])
-            keep = dx * dx + dy * dy < s * s
-            a, b = a[keep], b[keep]
-        return a, b
+        return a, self.nbr[start + within] - 1
 
     @property
     def ntot(self) -> int:
         """The number of owned pairs (each pair once)."""
-        if self._tail_lists and self._ntot < 0:  # counted when asked, in chunks small beside the lists
-            self._ntot = sum(len(self.owned_pairs(f, min(f + 2048, self.n))[0]) for f in range(0, self.n, 2048))
         return self._ntot
 
     @ntot.setter
@@ -633,45 +441,34 @@ LENGTH_TOLERANCE = 1e-10  # |G(l) - B^D V| <= tol B^D V: l consistent with its d
 LENGTH_ITERATIONS = 50    # Newton iterations at most (from last step's l: 2-4)
 
 
-GATHERS = {"cells": 0, "index": 1, "lists": 2}  # adaptive_smoothing::GATHER_CELLS, _INDEX, _LISTS
-
-
-def particle_lengths(nb: Neighbours, vol, kern: Kernel, B: float, l, h, omega, status, nt: int, l_cap: float,
-                     gather: str = "cells"):
+def particle_lengths(nb: Neighbours, vol, kern: Kernel, B: float, l, h, omega, status, nt: int, l_cap: float):
     """One smoothing length per particle for the first nt of the set binned last:
     l_i = B (V_i / h_i)^(1/D) with h_i = sum_j V_j W(r_ij, l_i), by safeguarded Newton from
-    the l given (adaptive_smoothing::particle_lengths); h[:nt], Omega[:nt] (the grad-h
-    factor) and status[:nt] (iterations, -1 capped at l_cap, -2 not converged) with it.
-    Each particle's neighbours summed in cell order (gather "cells"), or in index order
-    ("index", the order of the skin's lists), or from nb's candidate lists where they reach
-    ("lists": nb.skin_ready true), the same lengths as "index" to the bit."""
+    the l given (adaptive_smoothing::particle_lengths, each sum over the chords of the
+    particle's support in nb's cells); h[:nt], Omega[:nt] (the grad-h factor) and status[:nt]
+    (iterations, -1 capped at l_cap, -2 not converged) with it."""
     require(vol, l)
-    if gather == "lists":
-        sk = {"mode": GATHERS[gather], "x": nb.x, "y": nb.y, "cstart": nb.cstart[: nb.n], "ccount": nb.ccount[: nb.n],
-              "cand": nb.cand, "reach": nb.reach, "nl": nb.n, "ncand": len(nb.cand)}
-    else:
-        one = np.zeros(1, np.int32)
-        sk = {"mode": GATHERS[gather], "x": _NONE, "y": _NONE, "cstart": one, "ccount": one, "cand": one, "reach": _NONE,
-              "nl": 1, "ncand": 1}
-    _core.particle_lengths(xs=nb.xs, ys=nb.ys, place=nb.place, cell_of=nb.cell_of, cs=nb.cs, ncx=nb.ncx,
-                           ncy=nb.ncy, cell_start=nb.cell_start, cell_members=nb.cell_members, vol=vol[: nb.n],
-                           family=kern.family, dims=kern.dims, b=B, l_cap=l_cap, tol=LENGTH_TOLERANCE,
-                           max_iter=LENGTH_ITERATIONS, l=l[: nb.n], h=h[:nt], omega=omega[:nt],
-                           status=status[:nt], nt=nt, n=nb.n, **sk)
+    _core.particle_lengths(xs=nb.xs, ys=nb.ys, cell_members=nb.cell_members, xmin=nb.xmin, ymin=nb.ymin, cs=nb.cs,
+                           ncx=nb.ncx, ncy=nb.ncy, nsub=nb.nsub, column_start=nb.column_start,
+                           ncol=len(nb.column_start), vol=vol[: nb.n], family=kern.family, dims=kern.dims, b=B,
+                           l_cap=l_cap, tol=LENGTH_TOLERANCE, max_iter=LENGTH_ITERATIONS, l=l[: nb.n], h=h[:nt],
+                           omega=omega[:nt], status=status[:nt], nt=nt, n=nb.n)
 
 
 def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, dhdy, nt, velocity=None,
                        viscous=None) -> None:
     """The depth gradient with the grad-h correction and, where asked for, the raw
     velocity-gradient and viscous sums, with per-particle lengths (the depths come from
-    particle_lengths); lists from Neighbours.build_adaptive."""
+    particle_lengths), each pair once, straight from nb's cells (bin_for_adaptive_sums, then
+    adaptive_reach with these lengths' supports)."""
+    n = nb.n
     g = [a[:nt] for a in velocity] if velocity is not None else [_NONE] * 4
     lap = [a[:nt] for a in viscous] if viscous is not None else [_NONE] * 2
-    _core.adaptive_pair_sums(nt=nt, n=nb.n, x=nb.x, y=nb.y, u=u, v=v, vol=vol, l=l, omega=omega,
-                             dhdx=dhdx[:nt], dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0],
-                             lv=lap[1], with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
+    _core.adaptive_pair_sums(nt=nt, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], omega=omega[:n], dhdx=dhdx[:nt],
+                             dhdy=dhdy[:nt], gxx=g[0], gxy=g[1], gyx=g[2], gyy=g[3], lu=lap[0], lv=lap[1],
+                             with_velocity=int(velocity is not None), with_viscous=int(viscous is not None),
                              nts=nt if velocity is not None else 1, ntl=nt if viscous is not None else 1,
-                             **nb.owned_list_args(), **kern.shape_args())
+                             **nb.adaptive_args(), **kern.shape_args())
 
 
 def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel, ax, ay, nt: int,
@@ -679,10 +476,11 @@ def adaptive_pressure_sums(nb: Neighbours, vol, l, omega, pressure, kern: Kernel
     """Adds the earth-pressure accelerations with per-particle lengths to ax[:nt], ay[:nt]:
     each kernel's term with its own particle's pressure tensor pressure = (pxx, pxy, pyy)
     (over the neighbour set; ghosts, nt <= j < nown, take their partner's);
-    adaptive_smoothing::adaptive_pressure_sums."""
-    _core.adaptive_pressure_sums(nt=nt, nown=nown, n=nb.n, x=nb.x, y=nb.y, vol=vol, l=l, omega=omega,
-                                 pxx=pressure[0], pxy=pressure[1], pyy=pressure[2], ax=ax[:nt], ay=ay[:nt],
-                                 **nb.owned_list_args(), **kern.shape_args())
+    adaptive_smoothing::adaptive_pressure_sums, cells as adaptive_pair_sums."""
+    n = nb.n
+    _core.adaptive_pressure_sums(nt=nt, nown=nown, vol=vol[:n], l=l[:n], omega=omega[:n], pxx=pressure[0][:n],
+                                 pxy=pressure[1][:n], pyy=pressure[2][:n], ax=ax[:nt], ay=ay[:nt],
+                                 **nb.adaptive_args(), **kern.shape_args())
 
 
 def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kernel, alpha: float, eps: float, ax,
@@ -691,12 +489,11 @@ def adaptive_artificial_viscosity(nb: Neighbours, u, v, vol, l, h, c, kern: Kern
     lengths l to ax[:nt], ay[:nt]: the global form with l_ij = (l_i + l_j)/2 in mu_ij and the
     mean of the two kernels' gradients, so that each pair's forces are equal and opposite
     (adaptive_smoothing::adaptive_artificial_viscosity); u, v, vol, h (depth) and c (wave
-    speed) over the neighbour set, lists from Neighbours.build_adaptive."""
+    speed) over the neighbour set, cells as adaptive_pair_sums."""
     require(h, c)
     n = nb.n
-    _core.adaptive_artificial_viscosity(nt=nt, n=n, x=nb.x, y=nb.y, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], h=h[:n],
-                                        c=c[:n], alpha=alpha, eps=eps, ax=ax[:nt], ay=ay[:nt],
-                                        **nb.owned_list_args(), **kern.shape_args())
+    _core.adaptive_artificial_viscosity(nt=nt, u=u[:n], v=v[:n], vol=vol[:n], l=l[:n], h=h[:n], c=c[:n], alpha=alpha,
+                                        eps=eps, ax=ax[:nt], ay=ay[:nt], **nb.adaptive_args(), **kern.shape_args())
 
 
 def adaptive_point_sums(px, py, nb: Neighbours, vals: np.ndarray, kern: Kernel, jmax: int | None = None):

@@ -218,7 +218,7 @@ class Simulation:
         headroom for per-particle lengths (checked after their iteration, _adaptive_sums),
         rounded up to a power of 1.1 there: copies beyond every support have no pairs, and a
         margin that changes only when the supports grow past a step of it keeps the copies
-        the same set from step to step, so that the lists are kept (engine.Neighbours.SKIN)."""
+        the same set from step to step."""
         if not self.adaptive:
             return self.max_support()
         m = self.max_support() * self.COPY_HEADROOM
@@ -294,19 +294,17 @@ class Simulation:
     def _adaptive_sums(self):
         """Per-particle lengths and the step's pair sums with them (adaptive_smoothing):
         the cells from the reference length, each fluid particle's l and depth by Newton
-        from its last l, the copies' l from their sources, the lists by the larger support,
-        then the depth gradient (grad-h corrected) and the velocity and viscous sums."""
+        from its last l, the copies' l from their sources, each cell's reach from the
+        supports, then the depth gradient (grad-h corrected) and the velocity and viscous
+        sums, straight from the cells."""
         p, nf = self.p, self.p.n_fluid
         margin = self.copy_margin()  # the periodic copies' reach (make_copies)
         while True:
             x, y, vol = self.all_particles("x"), self.all_particles("y"), self.all_particles("vol")
             l = self.all_particles("l")
-            self.nb.bin(x, y, self.kernel.support)
-            if not self.reuse_lists:
-                self.nb.forget_skin()
-            lists = self.nb.skin_ready(self._neighbour_set())
+            self.nb.bin_for_adaptive_sums(x, y, nf, self.kernel.support)
             engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
-                                    self.L_CAP * self.kernel.hs, gather="lists" if lists else "index")
+                                    self.L_CAP * self.kernel.hs)
             if not self._hooks["copies"] or self.max_support() <= margin:
                 break
             # a support grew past the copies: copy again with the new lengths, and iterate again
@@ -314,24 +312,12 @@ class Simulation:
             self.make_copies()
             margin = self.copy_margin()
         self.copy_lengths()
-        self.nb.build_adaptive(nf, self.kernel.support_factor * l, skin=True)
+        self.nb.adaptive_reach(self.kernel.support_factor * l)
         self.depth_length = self.kernel.hs
-        nf = p.n_fluid
         grad = self._gradient_term.gradient_buffers() if self._gradient_term else (np.empty(nf), np.empty(nf))
         engine.adaptive_pair_sums(self.nb, self.all_particles("u"), self.all_particles("v"), vol, l,
                                   self.ext["omega"][: self.n_all], self.kernel, *grad, nt=nf,
                                   velocity=self._velocity_buffers, viscous=self._viscous_buffers)
-
-    # per-particle lengths: the lists of a step come from the candidate lists of a skin, kept
-    # across steps while they reach (engine.Neighbours.SKIN); False builds them from the cells
-    # every step (the same lists and sums to the bit; tests compare the two)
-    reuse_lists = True
-
-    def _neighbour_set(self):
-        """What identifies the neighbour set between two steps, besides the replacements and
-        permutations that reset the skin: its size and the periodic copies' sources and images."""
-        m = self.n_all - self.p.n
-        return (self.n_all,) + tuple(t.src[:m].tobytes() + t.image[:m].tobytes() for t in self._hooks["copies"])
 
     def smoothing_length(self) -> float:
         p = self.p
@@ -508,7 +494,7 @@ class Simulation:
             return
         order = np.argsort(cells, kind="stable")
         self.p.reorder_fluid(order)
-        self.nb.permute_targets(order, keep_skin=self.n_all == self.p.n)  # no periodic copies
+        self.nb.permute_targets(order)
         # the step's per-particle results go with their particles: the monitor reads them
         # before the next step recomputes them, and the leapfrog's first kick uses them
         # (the backup and u_old, v_old are written afresh within each step: not needed)
@@ -658,7 +644,7 @@ class Simulation:
         nb = engine.Neighbours()
         h = np.zeros(nf)
         if self.adaptive:  # each particle's own length, consistent with this depth sum
-            nb.bin(self.all_particles("x"), self.all_particles("y"), self.kernel.support)
+            nb.bin_for_adaptive_sums(self.all_particles("x"), self.all_particles("y"), nf, self.kernel.support)
             l = self.all_particles("l").copy()
             engine.particle_lengths(nb, self.all_particles("vol"), self.kernel, self.B, l, h, np.ones(nf),
                                     np.zeros(nf, np.int32), nf, self.L_CAP * self.kernel.hs)
