@@ -43,7 +43,9 @@
     real(dp), intent(in) :: r2
     real(dp) :: w
 
-    w = (1.0_dp - min(r2 * k%inv_hs2, 1.0_dp))**3
+    ! 1 - r^2/l^2 in one fused product, clipped at 0 (not the ratio clipped at 1: a
+    ! multiplication, a minimum and a subtraction, one step longer on the sweep's chain)
+    w = max(1.0_dp - r2 * k%inv_hs2, 0.0_dp)**3
   end function poly6_shape_sq
 
   pure elemental function gaussian_weight_sq(k, r2) result(w)
@@ -92,8 +94,8 @@
     real(dp) :: f, q, inv_r2
 
     inv_r2 = 1.0_dp / max(r2, (1.0e-30_dp * k%hs)**2)
-    q = min(r * k%inv_hs, 1.0_dp)
-    f = (1.0_dp - q)**2 * (r * inv_r2)
+    q = max(1.0_dp - r * k%inv_hs, 0.0_dp)  ! 1 - r/l, fused as poly6_shape_sq's
+    f = q**2 * (r * inv_r2)
   end function spiky_shape_sq
 
   !> Laplacian of the viscous kernel (1/m^3 in 1-D, 1/m^4 in 2-D).
