@@ -54,12 +54,17 @@
             half = disc_half(d, bin)
             if (half < 0.0_dp) exit
             ! in columns (an eighth of a cell: build_cells) of the row's cells
-            jx0 = max(int((fx - half) * columns_per_cell + shift_col) - shift_col, &
-                      columns_per_cell * (ix - reach), 0)
             jx1 = min(int((fx + half) * columns_per_cell + shift_col) - shift_col, &
                       columns_per_cell * (ix + reach + 1) - 1, columns_per_cell * ncx - 1)
-            k1 = max(column_start(jx0 + columns_per_cell * ncx * (iy + d) + 1), t + 1)
             kend = column_start(jx1 + columns_per_cell * ncx * (iy + d) + 2) - 1
+            if (d == 0) then
+              ! t's own row from t on: the row's clipped start lies before t
+              k1 = t + 1
+            else
+              jx0 = max(int((fx - half) * columns_per_cell + shift_col) - shift_col, &
+                        columns_per_cell * (ix - reach), 0)
+              k1 = max(column_start(jx0 + columns_per_cell * ncx * (iy + d) + 1), t + 1)
+            end if
             if (k1 > kend) cycle
             if (k1 < send) then
               nr = nr + 1
