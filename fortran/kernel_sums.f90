@@ -194,7 +194,7 @@ contains
     ! the support (the candidates beyond it weigh zero); -1 where the row lies beyond.
     ! The corners of the 7 x 7 cells lie beyond the support: 12.8 -> 10.4 vectors of
     ! candidates per particle at 1e5 in 2-D, B = 4.
-    integer, parameter :: disc_bins = 16
+    integer, parameter :: disc_bins = 64
     real(dp), parameter :: margin = 1.0e-6_dp
     real(dp) :: disc_half(0:cells_per_support, 0:disc_bins - 1)
     integer :: d
