@@ -13,7 +13,7 @@
     integer(lp) :: k, k0, k1, kend, j, tp, send, off
     integer(lp), allocatable :: pa(:), pb(:)
     real(dp) :: fx, fy, rad, band, half
-    real(dp) :: dx, dy, r2, rr, ir, qa, qb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py
+    real(dp) :: dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py
     real(dp) :: xa, ya, va, ila, ga, oa, fla, ua, wa, la, da, ca
     real(dp) :: axx, axy, ayy, bxx, bxy, byy, cxx, cxy, cyy
     logical :: live, ghost_a
@@ -22,7 +22,7 @@
     do colour = 1, 2
       !$omp parallel if(n >= min_pair_targets) &
       !$omp private(pa, pb, t, tp, r, nr, ix, iy, d, jx0, jx1, k, k0, k1, kend, j, send, off, fx, fy, rad, band) &
-      !$omp private(half, dx, dy, r2, rr, ir, qa, qb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py) &
+      !$omp private(half, dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py) &
       !$omp private(xa, ya, va, ila, ga, oa, fla, ua, wa, la, da, ca, axx, axy, ayy, bxx, bxy, byy, cxx, cxy, cyy) &
       !$omp private(live, ghost_a) &
       !$omp private(gx, gy, sxx, sxy, syx, syy, su, sv)
@@ -83,7 +83,7 @@
             ! whole vectors: the lanes past pb(r) read the next entries or the strip's
             ! padding, weigh zero (beyond2) and write back what they read
             do k0 = pa(r), pb(r), lanes
-            !$omp simd private(k, live, vb, vm, dx, dy, r2, rr, ir, qa, qb, fa, fb, fp, fm, lw, du, dv, vr, lab) &
+            !$omp simd private(k, live, vb, vm, dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, du, dv, vr, lab) &
             !$omp private(pij, px, py, bxx, bxy, byy, cxx, cxy, cyy)
             do j = 1, lanes
               k = k0 + j - 1
@@ -97,10 +97,10 @@
               ! the two kernels' gradient factors (dW/dr)/r; 1/r = r / r^2, zero at r = 0
               if (polynomial) then
                 ir = rr / max(r2, tiny(1.0_dp))
-                qa = min(rr * ila, 1.0_dp)
-                qb = min(rr * ic(k), 1.0_dp)
-                fa = ga * ((1.0_dp - qa) * (1.0_dp - qa)) * ir
-                fb = gc(k) * ((1.0_dp - qb) * (1.0_dp - qb)) * ir
+                ea = max(1.0_dp - rr * ila, 0.0_dp)  ! 1 - q, zero beyond the support
+                eb = max(1.0_dp - rr * ic(k), 0.0_dp)
+                fa = ga * (ea * ea) * ir
+                fb = gc(k) * (eb * eb) * ir
               else
                 ir = merge(1.0_dp / max(rr, tiny(1.0_dp)), 0.0_dp, rr > 0.0_dp)
                 fa = gradient(sh, rr, ir, ila, ga)
@@ -157,7 +157,7 @@
                 end if
                 if (viscous) then
                   if (polynomial) then
-                    lw = 0.5_dp * (fla * (1.0_dp - qa) + lc(k) * (1.0_dp - qb))
+                    lw = 0.5_dp * (fla * ea + lc(k) * eb)
                   else
                     lw = 0.5_dp * (laplacian(sh, rr, ila, fla) + laplacian(sh, rr, ic(k), lc(k)))
                   end if
