@@ -48,7 +48,7 @@ module adaptive_smoothing
   use dasph_kinds, only: dp, ip, lp
   use parallel_thresholds, only: min_pair_targets, min_pointwise
   use kernels, only: KERNEL_GAUSSIAN
-  use kernel_sums, only: reserve, lane_sum, lanes, pad
+  use kernel_sums, only: reserve, lanes, pad
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
@@ -84,6 +84,9 @@ module adaptive_smoothing
   end type shape_t
 
 contains
+
+  ! a private copy, inlined into the sweeps
+  include "lane_sum.inc"
 
   pure function make_shape(family, dims) result(sh)
     integer, intent(in) :: family, dims

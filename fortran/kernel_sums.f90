@@ -23,7 +23,7 @@ module kernel_sums
   public :: pair_sums, artificial_viscosity_sums, velocity_gradient_from_sums, add_viscous_acceleration
   public :: fluid_mean_depth, depth_at_points
   ! the cell sweeps' layout and helpers, shared with adaptive_smoothing's sweeps
-  public :: reserve, lane_sum, lanes, pad
+  public :: reserve, lanes, pad
 
   ! Work arrays of pair_sums in cell order, kept between calls so that a step does not
   ! allocate (and fault in) fresh pages: positions, volumes and velocities (padded by a
@@ -48,8 +48,9 @@ module kernel_sums
 
 contains
 
-  ! private copies of the kernel functions, inlined into the pair loops
+  ! private copies of the kernel functions and the lanes' sum, inlined into the pair loops
   include "kernel_eval.inc"
+  include "lane_sum.inc"
 
   !> Every pair sum of a step in one sweep, each pair evaluated once:
   !>   depth            h_i = sum_j V_j W(r_ij), self included (m)
@@ -366,16 +367,6 @@ contains
     allocate(a(1 - place * stagger:m + m / 4))
   end subroutine reserve
 
-  !> Sum of a sweep's per-lane partial sums, in lane order.
-  pure real(dp) function lane_sum(a)
-    real(dp), intent(in) :: a(:)
-    integer :: j
-
-    lane_sum = a(1)
-    do j = 2, size(a)
-      lane_sum = lane_sum + a(j)
-    end do
-  end function lane_sum
 
   !> Velocity gradient G_ab = dU_a/dx_b = S_ab / h_i (1/s), in place (0 where h_i = 0).
   subroutine velocity_gradient_from_sums(nt, h, gxx, gxy, gyx, gyy)
