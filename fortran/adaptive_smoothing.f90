@@ -327,7 +327,9 @@ contains
     do c = 1, ncx * ncy
       if (top(c) <= 0.0_dp) cycle
       call cell_xy(c, ncx, ix, iy)
-      rad = top(c) / cs  ! in cells; a cell's points lie within one cell of its corner
+      ! in cells (widened far beyond the rounding of the positions in cells); a cell's
+      ! points lie within one cell of its corner
+      rad = top(c) / cs * (1.0_dp + 1.0e-9_dp) + margin
       m = ceiling(rad) + 1
       do jy = max(iy - m, 0), min(iy + m, ncy - 1)
         band = max(real(abs(jy - iy) - 1, dp), 0.0_dp)
@@ -570,8 +572,8 @@ contains
 
   !> Copies of the set binned last into the sweep's work arrays, in cell order, strip s's
   !> particles at k + (s - 1) pad and its padding after them (far away, zero volume, no
-  !> kernel): positions, volumes, 1/l, the gradient factor fg = cg l^-(D+1) (kernel_factors)
-  !> and 1/Omega, where asked the Laplacian's factor, the velocities, and the sums zeroed.
+  !> kernel): positions, volumes, 1/l, the gradient factor fg = cg l^-(D+1) and 1/Omega,
+  !> where asked the Laplacian's factor, the velocities, and the sums zeroed.
   subroutine place_cells(n, xs, ys, cell_members, vol, l, omega, u, v, sh, nstrip, strip_first, &
                          with_laplacian, moving, with_velocity)
     integer(ip), intent(in) :: n, nstrip, cell_members(n), strip_first(nstrip + 1)
