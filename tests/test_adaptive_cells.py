@@ -167,3 +167,26 @@ def test_the_sums_refuse_cells_whose_reach_was_not_measured():
     nb, l, h, omega, _ = _lengths(x, y, vol, kern, n)
     with pytest.raises(RuntimeError, match="adaptive_reach"):
         engine.adaptive_pair_sums(nb, u, v, vol, l, omega, kern, np.zeros(n), np.zeros(n), n)
+
+
+def test_the_pairs_of_a_step_are_those_within_the_larger_support():
+    """After a per-particle step, Neighbours.pairs() (the diagnostics' and benchmarks' pair
+    count) lists the pairs r < max(sup_i, sup_j) of the step's lengths, as a brute force."""
+    from dasph.solver import Simulation
+    from conftest import make_scene
+    sc = make_scene(scene={"dims": 2, "t_end": 1.0},
+                    topography={"seg_length": [40.0], "seg_slope": [10.0], "s_start": -20.0},
+                    release={"s_min": -2.0, "s_max": 0.0, "y_min": -1.0, "y_max": 1.0, "depth": 0.5,
+                             "n_particles": 300},
+                    numerics={"B": 4.0, "smoothing": "particle", "threads": 1})
+    sim = Simulation(sc)
+    for _ in range(3):
+        sim.step()
+    x, y = sim.all_particles("x"), sim.all_particles("y")
+    sup = sim.kernel.support_factor * sim.all_particles("l")
+    i, j = sim.nb.pairs()
+    d = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :])
+    within = d < np.maximum(sup[:, None], sup[None, :])
+    within[sim.p.n_fluid:, :] = False  # pairs are listed for the targets
+    assert len(i) == within.sum()
+    assert np.all(within[i, j])

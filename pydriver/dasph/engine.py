@@ -304,10 +304,13 @@ class Neighbours:
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1 (the
-        owned-pair lists of build or build_adaptive; the global length's are built when
-        the lists are not current)."""
+        owned-pair lists of build or build_adaptive; when the lists are not current, those
+        of the supports adaptive_reach measured, else of the binning's support)."""
         if not self.lists_current:
-            self._lists(self.nt, self.support)
+            if self.reach_current:
+                self.build_adaptive(self.nt, self.sup)
+            else:
+                self._lists(self.nt, self.support)
         last = self.n if last is None else last
         counts = self.counts[first:last]
         a = np.repeat(np.arange(first, last), counts)
