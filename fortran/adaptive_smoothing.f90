@@ -342,13 +342,14 @@ contains
     end do
   end subroutine cell_reach
 
-  !> Lengths, depths and Omega of the targets 1..nt (see the module's comment), each depth sum
-  !> G(l) a sweep over the chords of the particle's support disc in the rows of cells of the
-  !> last binning (nsub columns a cell, column_start: binning::build_cells; positions xs, ys
-  !> in cell order), as vectors of candidates in cell order: the weights vanish beyond the
-  !> support, so the chords need no test per candidate, and no list is kept.  l holds a
-  !> guess on entry (last step's length); status(i) = iterations taken, -1 if l_cap was
-  !> reached, -2 if max_iter passed without convergence.
+  !> Lengths, depths and Omega of the targets 1..nt (see the module's comment).  Each particle
+  !> gathers the candidates on the chords of its support disc (within search_margin of the
+  !> length tried) in the rows of cells of the last binning (nsub columns a cell,
+  !> column_start: binning::build_cells; positions xs, ys in cell order) as whole vectors in
+  !> cell order: the weights vanish beyond the support, so the chords need no test per
+  !> candidate; each Newton iterate sums over that buffer, a longer root gathers again; no
+  !> list is kept between calls.  l holds a guess on entry (last step's length); status(i) =
+  !> iterations taken, -1 if l_cap was reached, -2 if max_iter passed without convergence.
   subroutine particle_lengths(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, vol, &
                               sh, B, l_cap, tol, max_iter, l, h, omega, status)
     integer(ip), intent(in) :: nt, n, ncx, ncy, nsub, max_iter
