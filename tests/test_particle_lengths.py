@@ -431,3 +431,25 @@ def test_the_usgs_head_box_with_per_particle_lengths_and_earth_pressure_drains_s
     assert deepest < 1.01 * h0
     assert upslope > -0.1
     assert sim.p.kx[: sim.p.n_fluid].min() < 0.5  # the draining mass went active
+
+
+def test_a_run_reports_lengths_that_met_the_cap_or_did_not_converge(tmp_path, monkeypatch):
+    """summary.json counts the fluid particles whose length met the cap or whose Newton
+    iteration did not converge (the most in one evaluation), and warns of either; the shipped
+    example site has neither, a cap of one reference length and a single iteration give both."""
+    from dasph.cli import main
+    import json
+    scene = ROOT / "inputs" / "example_site.nml"
+    common = ["--set", "release.spacing=0.3", "--set", "scene.t_end=1.0"]
+    assert main(["run", str(scene), "--out", str(tmp_path / "plain"), *common]) == 0
+    s = json.loads((tmp_path / "plain" / "summary.json").read_text())
+    assert s["smoothing_lengths_capped_max"] == 0 and s["smoothing_lengths_unconverged_max"] == 0
+    assert not any("smoothing lengths" in w for w in s.get("warnings", []))
+    monkeypatch.setattr(Simulation, "L_CAP", 1.0)
+    monkeypatch.setattr(engine, "LENGTH_ITERATIONS", 1)
+    assert main(["run", str(scene), "--out", str(tmp_path / "flagged"), *common]) == 0
+    s = json.loads((tmp_path / "flagged" / "summary.json").read_text())
+    assert 0 < s["smoothing_lengths_capped_max"] <= s["particles"]
+    assert 0 < s["smoothing_lengths_unconverged_max"] <= s["particles"]
+    warnings = [w for w in s["warnings"] if "smoothing lengths" in w]
+    assert len(warnings) == 2 and "cap" in warnings[0] and "did not converge" in warnings[1]

@@ -193,7 +193,7 @@ CHECKPOINT = "checkpoint.npz"
 # well enough: measured, the confined and quasi-2-D free fields of the USGS scene then agree
 # within 3 % at every line, at 1.7 they part by up to 12 % (docs/validation.md)
 SLICES_RESOLVED = 2.4
-CHECKPOINT_FORMAT = 3  # 3: the hand-over's slices (Simulation.handover_slices)
+CHECKPOINT_FORMAT = 4  # 3: the hand-over's slices (Simulation.handover_slices); 4: the lengths' flags
 
 
 def released_volume(sc, sim) -> float:
@@ -609,6 +609,27 @@ def remove_temporaries(out: Path) -> None:
                 f.unlink(missing_ok=True)
 
 
+def _length_flags(summary: dict, sim, log) -> None:
+    """The per-particle lengths that met the cap or did not converge (adaptive_smoothing's
+    length_status -1, -2): the most fluid particles of one evaluation over the run, and a
+    warning for either (the depth of such a particle is not the consistent one)."""
+    capped, unconverged = sim.lengths_capped_max, sim.lengths_unconverged_max
+    summary["smoothing_lengths_capped_max"] = capped
+    summary["smoothing_lengths_unconverged_max"] = unconverged
+    if capped:
+        note = (f"up to {capped} particles' smoothing lengths met the cap of {sim.L_CAP:g} times the reference "
+                f"length (particles so isolated that their depth sum would need a longer one: their depth is "
+                f"below the consistent one, docs/physics.md)")
+        summary.setdefault("warnings", []).append(note)
+        log(f"dasph: warning: {note}")
+    if unconverged:
+        note = (f"up to {unconverged} particles' smoothing lengths did not converge within "
+                f"{engine.LENGTH_ITERATIONS} Newton iterations (each keeps its last iterate, consistent with "
+                f"its depth only approximately; docs/physics.md)")
+        summary.setdefault("warnings", []).append(note)
+        log(f"dasph: warning: {note}")
+
+
 def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
     """summary.json (and the records so far: sensors.csv, monitor.csv); returns the summary."""
     sc, sim, out, log = run.sc, run.sim, run.out, run.log
@@ -660,6 +681,8 @@ def _summarise(run: _Run, status, failure, wall, resume_dir) -> dict:
     if monitor.smoothing_warning:
         summary.setdefault("warnings", []).append(monitor.smoothing_warning)
         log(f"dasph: warning: {monitor.smoothing_warning}")
+    if sc.numerics.smoothing == "particle":
+        _length_flags(summary, sim, log)
     if summary.get("reached_basin_edge"):
         log(f"dasph: warning: the flow reached the edge of the basin (|y| = {summary['max_abs_y_m']:.3g} m >= "
             f"basin_width/2 = {0.5 * sc.topography.basin_width:g} m); widen &topography basin_width")

@@ -75,6 +75,9 @@ class Simulation:
         self.t = -sc.boundaries.settle_time if sc.boundaries.gate else 0.0
         self.steps = 0
         self.rejected = 0
+        # per-particle lengths: the most fluid particles of one evaluation whose length met the
+        # cap (L_CAP) or whose Newton iteration did not converge (length_status -1, -2)
+        self.lengths_capped_max = self.lengths_unconverged_max = 0
         self.dt_prev = None
         self.gate_open = not sc.boundaries.gate
         self._hooks = {}
@@ -305,6 +308,9 @@ class Simulation:
             self.nb.bin_for_adaptive_sums(x, y, nf, self.kernel.support)
             engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
                                     self.L_CAP * self.kernel.hs)
+            st = self.length_status[:nf]
+            self.lengths_capped_max = max(self.lengths_capped_max, int(np.count_nonzero(st == -1)))
+            self.lengths_unconverged_max = max(self.lengths_unconverged_max, int(np.count_nonzero(st == -2)))
             if not self._hooks["copies"] or self.max_support() <= margin:
                 break
             # a support grew past the copies: copy again with the new lengths, and iterate again
@@ -538,7 +544,8 @@ class Simulation:
     # term state that outlives a step (everything else a term holds is recomputed every step)
     _TERM_STATE = {"walls": ("pending",), "periodic_sides": ("wrapped",), "basin_edge": ("held", "held_particles")}
     _SCALARS = ("t", "steps", "rejected", "dt_prev", "dims", "B", "gate_open", "handover_pending",
-                "handover_time", "handover_slices", "l0", "l_measured", "l_history", "depth_length")
+                "handover_time", "handover_slices", "l0", "l_measured", "l_history", "depth_length",
+                "lengths_capped_max", "lengths_unconverged_max")
 
     def state(self) -> dict:
         """Everything needed to continue this run bit for bit, between two steps: the
