@@ -110,3 +110,28 @@ def test_every_pair_is_owned_once_and_reaches_only_the_next_strip(rng, dims):
     dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
     ii, jj = np.nonzero(np.triu(dx * dx + dy * dy < support * support, k=1))
     assert owned == set(zip(ii.tolist(), jj.tolist()))
+
+
+def test_a_sparse_set_keeps_its_columns_within_sixteen_entries_a_particle():
+    """On a set far sparser than its support (cells enlarged), the column index of the sums'
+    binning holds at most 16 entries a particle (+64), as the cells of a binning without
+    columns do; and the sums over those larger cells still equal brute force."""
+    import numpy as np
+    from dasph import engine
+    rng = np.random.default_rng(7)
+    n = 500
+    x, y = rng.uniform(0, 400, n), rng.uniform(0, 400, n)
+    support = 2.0
+    nb = Neighbours()
+    nb.bin_for_sums(x, y, n, support)
+    assert len(nb.column_start) - 1 <= Neighbours.max_cells_per_particle * n + 64
+    plain = Neighbours()
+    plain.bin(x, y, support / 2)
+    assert len(plain.cell_start) - 1 <= Neighbours.max_cells_per_particle * n + 64
+    kern = engine.Kernel("poly6", 2, support)
+    vol = np.ones(n)
+    h, gx, gy = np.zeros(n), np.zeros(n), np.zeros(n)
+    engine.pair_sums(nb, vol, vol, vol, kern, h, gx, gy, n)
+    d = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :])
+    q = np.minimum(d / support, 1.0)
+    np.testing.assert_allclose(h, (4 / (np.pi * support ** 2) * (1 - q * q) ** 3).sum(1), rtol=1e-13)

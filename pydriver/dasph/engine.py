@@ -133,14 +133,15 @@ class Neighbours:
         self.lists_current = False  # the lists describe the particles binned last
         self.reach_current = False  # cell_reach holds the reach of the cells binned last (adaptive_reach)
 
-    def _grid(self, x, y, support, per):
+    def _grid(self, x, y, support, per, nsub=1):
         cs = cell_side(support, per)
         xmin, xmax = float(x.min()), float(x.max())
         ymin, ymax = float(y.min()), float(y.max())
         ncx = int((xmax - xmin) / cs) + 1
         ncy = int((ymax - ymin) / cs) + 1
+        # the columns count: column_start holds nsub entries a cell (at most 64 B a particle)
         limit = self.max_cells_per_particle * len(x) + 64
-        while ncx * ncy > limit:  # larger cells stay correct, only slower
+        while nsub * ncx * ncy > limit:  # larger cells stay correct, only slower
             cs *= 2.0
             ncx = int((xmax - xmin) / cs) + 1
             ncy = int((ymax - ymin) / cs) + 1
@@ -156,13 +157,13 @@ class Neighbours:
             self.cell_of, self.cell_members, self.place = (self._buffer(k, n, np.int32)
                                                             for k in ("cell_of", "cell_members", "place"))
             self.xs, self.ys = self._buffer("xs", n, np.float64), self._buffer("ys", n, np.float64)
-        self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support, per)
+        self.nsub = COLUMNS_PER_CELL if columns else 1
+        self.xmin, self.ymin, self.cs, self.ncx, self.ncy = self._grid(x, y, support, per, self.nsub)
         ncell = self.ncx * self.ncy
         if len(self.cell_start_buf) < ncell + 1:
             self.cell_start_buf = np.zeros(int(1.5 * ncell) + 2, np.int32)
             self.column_start_buf = np.zeros(COLUMNS_PER_CELL * (len(self.cell_start_buf) - 1) + 1, np.int32)
         self.cell_start = self.cell_start_buf[: ncell + 1]
-        self.nsub = COLUMNS_PER_CELL if columns else 1
         self.column_start = self.column_start_buf[: self.nsub * ncell + 1]
         _core.build_cells(x, y, self.xmin, self.ymin, self.cs, self.ncx, self.ncy, self.cell_of, self.cell_start,
                           self.column_start, self.cell_members, self.xs, self.ys, self.place, n=n, nsub=self.nsub)
