@@ -38,7 +38,7 @@
 !> whichever of the two comes first in cell order, which sweeps the candidates after it within
 !> the reach of its cell (cell_reach: the largest support whose disc meets the cell, so no
 !> pair r < max(sup_a, sup_b) is missed) and adds the pair to both, each candidate weighing
-!> zero beyond both supports (each kernel's q clamped at 1).  Each particle's work is its
+!> zero beyond both supports (each kernel's 1 - q clipped at 0).  Each particle's work is its
 !> neighbour count, about the same everywhere since l_i adapts to the local spacing, and the
 !> cells' reach is local: O(N).  No lists are kept (a Verlet skin of candidate lists cost 85
 !> against these sweeps' 42 ms a step at 2-D 1e5, docs/performance.md).  Strips at least the

@@ -8,7 +8,7 @@
 ! particle t takes the candidates after it in cell order, here within the reach of its cell
 ! (cell_reach), so that each pair r < max(sup_t, sup_b) is summed once, by whichever of the
 ! two comes first, and added to both; each candidate weighs zero beyond both supports (each
-! kernel's q is clamped at 1), so no lane is tested.
+! kernel's 1 - q is clipped at 0), so no lane is tested.
     integer(ip) :: s, t, colour, r, nr, ix, iy, d, jx0, jx1
     integer(lp) :: k, k0, k1, kend, j, tp, send, off
     integer(lp), allocatable :: pa(:), pb(:)
