@@ -166,12 +166,13 @@ def main(argv=None):
                 say(f"parametric study, jobs {rec['study'][-1]['jobs']}: {rec['study'][-1]['wall_s']:.1f} s")
     rec["load"] = load.result
     rec["loadavg"] = os.getloadavg()
+    last = RESULTS / "usgs.json"
+    old = json.loads(last.read_text()) if last.is_file() else {}
     if args.study_only:  # keep the whole runs of the last record beside this study
-        last = RESULTS / "usgs.json"
-        if last.is_file():
-            old = json.loads(last.read_text())
-            rec = {**rec, "scale": old.get("scale", rec["scale"]), "runs": old.get("runs", []),
-                   "runs_date": old.get("runs_date", old.get("date"))}
+        rec = {**rec, "scale": old.get("scale", rec["scale"]), "runs": old.get("runs", []),
+               "runs_date": old.get("runs_date", old.get("date"))}
+    elif args.no_study:  # and the last study beside these whole runs
+        rec = {**rec, "study": old.get("study", []), "study_date": old.get("study_date", old.get("date"))}
     write_record("usgs", rec)
     say(report(rec))
     return 0

@@ -95,7 +95,7 @@ def judge() -> dict:
                              "runs": [{k: r.get(k) for k in ("threads", "particles_final", "steps", "wall_s",
                                                              "particle_steps_per_s", "other_cores")}
                                       for r in usgs.get("runs", [])],
-                             "study": usgs.get("study", []), "study_date": usgs.get("date")}
+                             "study": usgs.get("study", []), "study_date": usgs.get("study_date", usgs.get("date"))}
     if mem:
         for r in mem["rows"]:
             if r["kind"] == "engine" and r["N"] >= 500_000:
