@@ -148,6 +148,10 @@ def main(argv=None):
     ap.add_argument("--study-only", action="store_true")
     ap.add_argument("--study-jobs", type=int, nargs="*", default=[1, 0], help="runs at once (0: the sweep's default)")
     args = ap.parse_args(argv)
+    last = RESULTS / "usgs.json"  # read before the runs' own records overwrite it
+    old = json.loads(last.read_text()) if last.is_file() else {}
+    # --no-study keeps the last record's study beside the new whole runs
+    kept = {"study": old.get("study", []), "study_date": old.get("study_date", old.get("date"))} if args.no_study else {}
     timers, tally = Timers(), {}
     instrument(timers, tally)
     rec = {"scale": args.scale, "runs": [], "study": []}
@@ -159,20 +163,17 @@ def main(argv=None):
                 say(f"USGS x{args.scale:g}, {th} thread(s): {r['wall_s']:.1f} s wall ({r['run_wall_s']:.1f} s run, "
                     f"{r['cpu_s']:.1f} s CPU), {r['steps']:,} steps, {r['particles_final']:,} particles at the end, "
                     f"{r['particle_steps_per_s']:.3g} particle-steps/s, other processes {r['other_cores']:.2f} cores")
-                write_record("usgs", {**rec, "loadavg": os.getloadavg()})  # kept if a later run is stopped
+                write_record("usgs", {**rec, **kept, "loadavg": os.getloadavg()})  # kept if a later run is stopped
         if not args.no_study:
             for jobs in args.study_jobs:
                 rec["study"].append(study(jobs or None, Path(tmp)))
                 say(f"parametric study, jobs {rec['study'][-1]['jobs']}: {rec['study'][-1]['wall_s']:.1f} s")
     rec["load"] = load.result
     rec["loadavg"] = os.getloadavg()
-    last = RESULTS / "usgs.json"
-    old = json.loads(last.read_text()) if last.is_file() else {}
     if args.study_only:  # keep the whole runs of the last record beside this study
         rec = {**rec, "scale": old.get("scale", rec["scale"]), "runs": old.get("runs", []),
                "runs_date": old.get("runs_date", old.get("date"))}
-    elif args.no_study:  # and the last study beside these whole runs
-        rec = {**rec, "study": old.get("study", []), "study_date": old.get("study_date", old.get("date"))}
+    rec.update(kept)
     write_record("usgs", rec)
     say(report(rec))
     return 0
