@@ -276,8 +276,27 @@ def say(*args):
     print(*args, flush=True)
 
 
+def steady_allocator() -> None:
+    """glibc's allocator: arrays of any size from the heap (M_MMAP_THRESHOLD 1 GiB), freed
+    memory kept (M_TRIM_THRESHOLD), so that the NumPy baseline's temporaries of each step reuse
+    pages instead of mapping and faulting in fresh ones. Left to glibc's adaptive threshold the
+    baseline's time depended on the process's history: 333-359 ms a 2-D step at 1e5 in a fresh
+    process, 237-254 ms with the heap (and 250 ms in make bench's full run, after the 1e6
+    blocks had raised the threshold). The engine keeps its work arrays, so this gives the
+    baseline its best conditions."""
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, ctypes.c_int(1 << 30))      # M_MMAP_THRESHOLD
+        libc.mallopt(-1, ctypes.c_int(2 ** 31 - 1))  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):  # not glibc: its own allocator's behaviour
+        pass
+
+
 def baseline_module():
-    """benchmarks/baseline_numpy.py, importable from any working directory."""
+    """benchmarks/baseline_numpy.py, importable from any working directory (the allocator
+    set for it first: steady_allocator)."""
+    steady_allocator()
     here = str(Path(__file__).resolve().parent)
     if here not in sys.path:
         sys.path.insert(0, here)
