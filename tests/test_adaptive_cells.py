@@ -60,7 +60,7 @@ def _shape(name, dims):
 
 def _lengths(x, y, vol, kern, nt):
     nb = engine.Neighbours()
-    nb.bin_for_adaptive_sums(x, y, nt, kern.support)
+    nb.bin_for_sums(x, y, nt, kern.support, strips=False)
     n = len(x)
     l, h, omega, status = np.full(n, kern.hs), np.zeros(n), np.zeros(n), np.zeros(n, np.int32)
     engine.particle_lengths(nb, vol, kern, B, l, h, omega, status, nt, 50 * kern.hs)
@@ -170,8 +170,9 @@ def test_the_sums_refuse_cells_whose_reach_was_not_measured():
 
 
 def test_the_pairs_of_a_step_are_those_within_the_larger_support():
-    """After a per-particle step, Neighbours.pairs() (the diagnostics' and benchmarks' pair
-    count) lists the pairs r < max(sup_i, sup_j) of the step's lengths, as a brute force."""
+    """After a per-particle step, and after the re-sort by cell that ends it, Neighbours.pairs()
+    (the diagnostics' and benchmarks' pair count) lists the pairs r < max(sup_i, sup_j) of the
+    step's lengths, as a brute force."""
     from dasph.solver import Simulation
     from conftest import make_scene
     sc = make_scene(scene={"dims": 2, "t_end": 1.0},
@@ -180,6 +181,7 @@ def test_the_pairs_of_a_step_are_those_within_the_larger_support():
                              "n_particles": 300},
                     numerics={"B": 4.0, "smoothing": "particle", "threads": 1})
     sim = Simulation(sc)
+    sim.reorder_every = 3  # the last step re-sorts the particles by cell: the pairs follow them
     for _ in range(3):
         sim.step()
     x, y = sim.all_particles("x"), sim.all_particles("y")

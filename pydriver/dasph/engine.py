@@ -103,7 +103,7 @@ def cell_side(support: float, per: int = CELLS_PER_SUPPORT) -> float:
 
 class Neighbours:
     """Cell lists and owned-pair lists for one particle set (with per-particle lengths, the
-    cells and their reach for the adaptive sums: bin_for_adaptive_sums, adaptive_reach).
+    cells and their reach for the adaptive sums: bin_for_sums with strips=False, adaptive_reach).
 
     Every particle (targets, ghosts and periodic copies alike) lists the particles after
     it in cell order within the support, so each pair is listed once, by its owner:
@@ -209,23 +209,17 @@ class Neighbours:
         self._strips(support)
         self.lists_current = True
 
-    def bin_for_sums(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
+    def bin_for_sums(self, x: np.ndarray, y: np.ndarray, nt: int, support: float, strips: bool = True) -> None:
         """Cells and strips for the pair sums of the first nt of x, y (engine.pair_sums
         works from the cells alone): no neighbour lists.  owned_pairs() and pairs() list
-        the pairs of this binning (at the positions binned) when asked."""
+        the pairs of this binning (at the positions binned) when asked.  strips False: the
+        cells alone, for per-particle lengths (support the reference one), whose strips
+        adaptive_reach sets from the lengths (particle_lengths, then the adaptive sums)."""
         require(x, y)
         self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT, columns=True)
         self.nt = nt
-        self._strips(support)
-        self.lists_current = False
-
-    def bin_for_adaptive_sums(self, x: np.ndarray, y: np.ndarray, nt: int, support: float) -> None:
-        """Cells (of the reference support, with columns) for per-particle lengths: the
-        lengths' sums (particle_lengths) and, once adaptive_reach has measured each cell's
-        reach from the lengths, the pair sums of the first nt (no neighbour lists)."""
-        require(x, y)
-        self.bin(x, y, support, SUMS_CELLS_PER_SUPPORT, columns=True)
-        self.nt = nt
+        if strips:
+            self._strips(support)
         self.lists_current = False
 
     def adaptive_reach(self, sup: np.ndarray) -> None:
@@ -297,11 +291,19 @@ class Neighbours:
         self.counts[:] = -1
 
     def permute_targets(self, order: np.ndarray) -> None:
-        """Keep last build's counts in step with a permutation of the first len(order) particles."""
-        k = len(order)
+        """Particle i -> the position of i in order, for the first len(order) particles: last
+        build's counts, and the cells renumbered, so that sums between this and the next
+        binning (the monitor's) still find each particle's place and support."""
+        k, n = len(order), self.n
         if len(self.counts) >= k:
             self.counts[:k] = self.counts[:k][order]
         self.lists_current = False
+        if n >= k and len(self.cell_members) == n:
+            new = np.arange(1, n + 1, dtype=np.int32)
+            new[order] = np.arange(1, k + 1, dtype=np.int32)  # one-based: new[old - 1]
+            self.cell_members[:] = new[self.cell_members - 1]
+            for a in (self.place, self.cell_of) + ((self.sup,) if self.reach_current else ()):
+                a[:k] = a[:k][order]
 
     def owned_pairs(self, first: int = 0, last: int | None = None):
         """(a, b) zero-based index arrays of the pairs owned by particles first..last-1 (the
@@ -463,7 +465,7 @@ def adaptive_pair_sums(nb: Neighbours, u, v, vol, l, omega, kern: Kernel, dhdx, 
                        viscous=None) -> None:
     """The depth gradient with the grad-h correction and, where asked for, the raw
     velocity-gradient and viscous sums, with per-particle lengths (the depths come from
-    particle_lengths), each pair once, straight from nb's cells (bin_for_adaptive_sums, then
+    particle_lengths), each pair once, straight from nb's cells (bin_for_sums with strips=False, then
     adaptive_reach with these lengths' supports)."""
     n = nb.n
     g = [a[:nt] for a in velocity] if velocity is not None else [_NONE] * 4
