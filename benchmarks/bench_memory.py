@@ -66,7 +66,6 @@ def child(kind: str, dims: int, n: int) -> dict:
     from dasph import engine
     from dasph.scene import build_particles
     from dasph.solver import Simulation
-    bl = baseline_module()
     engine.set_threads(1)
     sc = plane_scene(dims, n)
     gc.collect()
@@ -81,7 +80,8 @@ def child(kind: str, dims: int, n: int) -> dict:
         out["pairs_owned"] = sim.nb.ntot  # each pair once: the list holds these
         out["neighbour_list_bytes_used"] = 4 * sim.nb.ntot
         out["arrays_bytes"] = engine_arrays(sim)
-    else:
+    else:  # the baseline with its allocator (steady_allocator); the engine's child keeps glibc's default
+        bl = baseline_module()
         p = build_particles(sc, dims)
         B = sc.numerics.B
         hs = B * (p.spacing if dims == 1 else float(np.sqrt(p.vol[0] / p.h_initial)))

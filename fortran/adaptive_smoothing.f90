@@ -552,7 +552,7 @@ contains
       q2 = r2(k) * il2
       t = merge(vb(k) * exp(-4.0_dp * min(q2, 2.25_dp)), 0.0_dp, q2 < 2.25_dp)
       ga = ga + t
-      da = da + t * q2
+      da = da + t * min(q2, 2.25_dp)  ! the padding's q2 may overflow: 0 * Inf would be NaN
     end do
   end subroutine gaussian_sums
 

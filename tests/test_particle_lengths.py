@@ -30,7 +30,7 @@ def cloud():
     u, v = rng.normal(size=n), rng.normal(size=n)
     kern = engine.Kernel("poly6", 2, 0.6)
     nb = engine.Neighbours()
-    nb.bin_for_adaptive_sums(x, y, n, kern.support)
+    nb.bin_for_sums(x, y, n, kern.support, strips=False)
     l, h, omega, status = np.full(n, 0.6), np.zeros(n), np.zeros(n), np.zeros(n, np.int32)
     engine.particle_lengths(nb, vol, kern, B, l, h, omega, status, n, 10.0)
     kern.lengths = l
@@ -166,7 +166,7 @@ def test_artificial_viscosity_at_equal_lengths_is_the_global_form(cloud):
     wave = _wave_speeds(c)
     l = np.full(n, c["kern"].hs)
     nb = engine.Neighbours()
-    nb.bin_for_adaptive_sums(c["x"], c["y"], n, c["kern"].support)
+    nb.bin_for_sums(c["x"], c["y"], n, c["kern"].support, strips=False)
     nb.adaptive_reach(l)
     ax, ay = _particle_av(nb, c, c["u"], c["v"], l, wave, n)
     glob = engine.Neighbours()
@@ -203,7 +203,7 @@ def test_artificial_viscosity_is_identical_on_1_and_2_threads():
     vol = 0.02 * (1 + 2 * np.exp(-((x - 10) ** 2) / 8)) * rng.uniform(0.5, 1.5, n)
     c = {"vol": vol, "kern": engine.Kernel("poly6", 2, 0.6), "h": np.zeros(n)}
     nb = engine.Neighbours()
-    nb.bin_for_adaptive_sums(x, y, n, c["kern"].support)
+    nb.bin_for_sums(x, y, n, c["kern"].support, strips=False)
     l = np.full(n, 0.6)
     engine.particle_lengths(nb, vol, c["kern"], B, l, c["h"], np.zeros(n), np.zeros(n, np.int32), n, 10.0)
     nb.adaptive_reach(l.copy())

@@ -305,7 +305,7 @@ class Simulation:
         while True:
             x, y, vol = self.all_particles("x"), self.all_particles("y"), self.all_particles("vol")
             l = self.all_particles("l")
-            self.nb.bin_for_adaptive_sums(x, y, nf, self.kernel.support)
+            self.nb.bin_for_sums(x, y, nf, self.kernel.support, strips=False)
             engine.particle_lengths(self.nb, vol, self.kernel, self.B, l, p.h, self.omega, self.length_status, nf,
                                     self.L_CAP * self.kernel.hs)
             st = self.length_status[:nf]
@@ -651,7 +651,7 @@ class Simulation:
         nb = engine.Neighbours()
         h = np.zeros(nf)
         if self.adaptive:  # each particle's own length, consistent with this depth sum
-            nb.bin_for_adaptive_sums(self.all_particles("x"), self.all_particles("y"), nf, self.kernel.support)
+            nb.bin_for_sums(self.all_particles("x"), self.all_particles("y"), nf, self.kernel.support, strips=False)
             l = self.all_particles("l").copy()
             engine.particle_lengths(nb, self.all_particles("vol"), self.kernel, self.B, l, h, np.ones(nf),
                                     np.zeros(nf, np.int32), nf, self.L_CAP * self.kernel.hs)
