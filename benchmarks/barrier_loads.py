@@ -222,10 +222,19 @@ def _surge_text(sg) -> str:
     return f"x{sg['growth']:.0f} ({sg['t_low']:.1f} -> {sg['t_high']:.1f} s, {sg['max_speed']:.1f} m/s)"
 
 
+def _provenance(res: dict) -> str:
+    """Which commit and date each part of the record was measured at."""
+    prov = res.get("provenance")
+    if not prov:  # a record written before parts kept their own
+        return f"{res.get('commit', '?')}, {res.get('date', '?')}"
+    names = {"convergence": "USGS convergence", "ensemble": "USGS ensemble", "lab": "the laboratory scenes"}
+    return "; ".join(f"{names[p]}: main {v['commit']}, {v['date']}" for p, v in prov.items() if p in names)
+
+
 def markdown(res: dict) -> str:
     lines = [HEADING, "",
              "Written by `benchmarks/barrier_loads.py` (rerun it to re-measure; numbers from "
-             f"{res.get('commit', '?')}, {res.get('date', '?')}). USGS scene, 10 m^3 of debris; every "
+             f"{_provenance(res)}). USGS scene, 10 m^3 of debris; every "
              "load is the design line load of docs/physics.md (\"Barrier line loads\"), from the scene as shipped "
              f"(shock capturing: `artificial_viscosity = {res.get('artificial_viscosity', 0):g}`): the maximum over time "
              f"of the {res.get('load_window', 0.5):g} s running mean of the kernel-interpolated line load "
@@ -430,8 +439,13 @@ def main(argv=None):
                  "lab": ("lab",)}
         mine = [k for p, keys in parts.items() if a.part in (p, "all") for k in keys if k in res]
         current = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        current.update({k: res[k] for k in mine + ["load_window", "artificial_viscosity", "lab_default", "commit",
-                                                    "date"]})
+        # each part records the commit and date it was measured at: a part not rerun keeps its own
+        provenance = current.get("provenance", {})
+        for part in parts:
+            if a.part in (part, "all"):
+                provenance[part] = {"commit": res["commit"], "date": res["date"]}
+        current.update({k: res[k] for k in mine + ["load_window", "artificial_viscosity", "lab_default"]})
+        current["provenance"] = provenance
         res = current
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
         RESULTS.write_text(json.dumps(res, indent=1, default=float))
