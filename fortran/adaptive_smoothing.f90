@@ -48,18 +48,15 @@ module adaptive_smoothing
   use dasph_kinds, only: dp, ip, lp
   use parallel_thresholds, only: min_pair_targets, min_pointwise
   use kernels, only: KERNEL_GAUSSIAN
-  use kernel_sums, only: reserve, lanes, pad
+  use kernel_sums, only: reserve, lanes, pad, far, chord_margin
+  use binning, only: strips_of_height
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
-            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, cell_reach
+            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, cell_reach, &
+            reach_and_strips
 
   real(dp), parameter :: pi = acos(-1.0_dp)
-  ! padding positions: far from every particle (their squares stay finite), zero volume
-  real(dp), parameter :: far = 1.0e150_dp
-  ! widening of the chords (cells), far more than the rounding of the positions in cells, so
-  ! that a chord never leaves out a particle within the support
-  real(dp), parameter :: margin = 1.0e-6_dp
   ! search radius of a length's gather over the length tried (1.25 -> 1.03: the Newton step
   ! 88 -> 68 ms at 2-D 1e5 with the lists of session 8, results bit-identical)
   real(dp), parameter :: search_margin = 1.03_dp
@@ -87,6 +84,38 @@ contains
 
   ! a private copy, inlined into the sweeps
   include "lane_sum.inc"
+
+  !> A support (m) as a radius in cells (inv_cs: cells a metre), widened far beyond the
+  !> rounding of the positions in cells: the one radius from which the reaches, the strips'
+  !> height, the sweeps' rows and every chord are taken, so that they agree.
+  pure elemental real(dp) function radius_in_cells(sup, inv_cs)
+    real(dp), intent(in) :: sup, inv_cs
+    radius_in_cells = sup * inv_cs * (1.0_dp + 1.0e-9_dp) + chord_margin
+  end function radius_in_cells
+
+  !> The columns jx0..jx1 (from 0; nsub a cell, ncol in all) of cell row jy that the disc of
+  !> radius rad (cells) around (fx, fy) (cells from the grid's corner) meets, its chord widened
+  !> by chord_margin; beyond: the row lies outside the disc (jx0 > jx1 also where the chord
+  !> misses the grid).
+  pure subroutine chord_columns(fx, fy, jy, rad, nsub, ncol, jx0, jx1, beyond)
+    real(dp), intent(in) :: fx, fy, rad
+    integer(ip), intent(in) :: jy, nsub, ncol
+    integer(ip), intent(out) :: jx0, jx1
+    logical, intent(out) :: beyond
+    real(dp) :: band, half
+
+    ! the distance from the point to the row's nearest edge (0 in its own row)
+    band = max(real(jy, dp) - fy, fy - real(jy + 1, dp), 0.0_dp)
+    beyond = band >= rad
+    if (beyond) then
+      jx0 = 0
+      jx1 = -1
+      return
+    end if
+    half = sqrt(rad * rad - band * band) + chord_margin
+    jx0 = max(int(floor((fx - half) * nsub)), 0)
+    jx1 = min(int(floor((fx + half) * nsub)), ncol - 1)
+  end subroutine chord_columns
 
   pure function make_shape(family, dims) result(sh)
     integer, intent(in) :: family, dims
@@ -305,10 +334,13 @@ contains
   !> then finds every pair r < max(sup_t, sup_b): if r < sup_b, b's disc holds t, so it
   !> meets t's cell and reach(cell of t) >= sup_b.  Each non-empty cell stamps the largest
   !> support of its members on the cells its disc meets (their nearest points within it).
-  subroutine cell_reach(n, sup, cell_members, cs, ncx, ncy, cell_start, reach)
+  !> rows: the cell rows above its own that a particle's sweep reaches, the least height of
+  !> the sweeps' strips (binning::strips_of_height).
+  subroutine cell_reach(n, sup, cell_members, cs, ncx, ncy, cell_start, reach, rows)
     integer(ip), intent(in) :: n, ncx, ncy, cell_members(n), cell_start(ncx * ncy + 1)
     real(dp), intent(in) :: sup(n), cs
     real(dp), intent(out) :: reach(ncx * ncy)
+    integer(ip), intent(out) :: rows
     real(dp), allocatable :: top(:)
     integer(ip) :: c, ix, iy, jy, jx0, jx1, k, m
     real(dp) :: rad, band, half
@@ -327,9 +359,8 @@ contains
     do c = 1, ncx * ncy
       if (top(c) <= 0.0_dp) cycle
       call cell_xy(c, ncx, ix, iy)
-      ! in cells (widened far beyond the rounding of the positions in cells); a cell's
-      ! points lie within one cell of its corner
-      rad = top(c) / cs * (1.0_dp + 1.0e-9_dp) + margin
+      ! in cells; a cell's points lie within one cell of its corner
+      rad = radius_in_cells(top(c), 1.0_dp / cs)
       m = ceiling(rad) + 1
       do jy = max(iy - m, 0), min(iy + m, ncy - 1)
         band = max(real(abs(jy - iy) - 1, dp), 0.0_dp)
@@ -340,7 +371,22 @@ contains
         reach(jx0 + ncx * jy + 1:jx1 + ncx * jy + 1) = max(reach(jx0 + ncx * jy + 1:jx1 + ncx * jy + 1), top(c))
       end do
     end do
+    ! the sweep of a particle in row iy takes the rows iy .. iy + ceiling(rad) (adaptive_sweep.inc)
+    rows = ceiling(radius_in_cells(max(maxval(reach), 0.0_dp), 1.0_dp / cs))
   end subroutine cell_reach
+
+  !> cell_reach's reach with strips that hold it (binning::strips_of_height): the cells of
+  !> the last binning, strip_first as build_strips fills it.
+  subroutine reach_and_strips(n, sup, cell_members, cs, ncx, ncy, cell_start, reach, nstrip, strip_first)
+    integer(ip), intent(in) :: n, ncx, ncy, cell_members(n), cell_start(ncx * ncy + 1)
+    real(dp), intent(in) :: sup(n), cs
+    real(dp), intent(out) :: reach(ncx * ncy)
+    integer(ip), intent(out) :: nstrip, strip_first(*)
+    integer(ip) :: rows
+
+    call cell_reach(n, sup, cell_members, cs, ncx, ncy, cell_start, reach, rows)
+    call strips_of_height(rows, ncx, ncy, cell_start, nstrip, strip_first)
+  end subroutine reach_and_strips
 
   !> Lengths, depths and Omega of the targets 1..nt (see the module's comment).  Each particle
   !> gathers the candidates on the chords of its support disc (within search_margin of the
@@ -440,8 +486,9 @@ contains
       real(dp), intent(in) :: ls
       real(dp), allocatable, intent(inout) :: r2(:), vb(:)
       integer(ip), intent(out) :: m
-      real(dp) :: xa, ya, fx, fy, rad, band, half, dx, dy
-      integer(ip) :: ix, iy, jy, jx0, jx1, mr, shift, nr, r
+      real(dp) :: xa, ya, fx, fy, rad, dx, dy
+      integer(ip) :: ix, iy, jy, jx0, jx1, mr, nr, r
+      logical :: beyond
       integer(ip) :: c0(2 * ceiling(sh%supf * ls * inv_cs) + 3), c1(2 * ceiling(sh%supf * ls * inv_cs) + 3)
       integer(lp) :: k0, k1, kend, j, p
 
@@ -451,20 +498,13 @@ contains
       fy = (ya - ymin) * inv_cs
       ix = min(max(int(fx), 0), ncx - 1)
       iy = min(max(int(fy), 0), ncy - 1)
-      rad = sh%supf * ls * inv_cs * (1.0_dp + 1.0e-9_dp) + margin
+      rad = radius_in_cells(sh%supf * ls, inv_cs)
       mr = ceiling(rad)
-      ! added before truncating to an integer, so that int() rounds down (fx - half > -mr - 1)
-      shift = nsub * (mr + 2)
       ! the rows' column ranges first, then their ends in cell order: the loads of
       ! column_start (a cache miss each, often) then overlap instead of waiting in turn
       nr = 0
       do jy = max(iy - mr, 0), min(iy + mr, ncy - 1)
-        ! the distance (cells) from the particle to the row's nearest edge, and its chord
-        band = max(real(jy, dp) - fy, fy - real(jy + 1, dp), 0.0_dp)
-        if (band >= rad) cycle
-        half = sqrt(rad * rad - band * band) + margin
-        jx0 = max(int((fx - half) * nsub + shift) - shift, 0)
-        jx1 = min(int((fx + half) * nsub + shift) - shift, nsub * ncx - 1)
+        call chord_columns(fx, fy, jy, rad, nsub, nsub * ncx, jx0, jx1, beyond)
         if (jx0 > jx1) cycle
         nr = nr + 1
         c0(nr) = jx0 + nsub * ncx * jy + 1
@@ -576,13 +616,18 @@ contains
   !> kernel): positions, volumes, 1/l, the gradient factor fg = cg l^-(D+1) and 1/Omega,
   !> where asked the Laplacian's factor, the velocities, and the sums zeroed.
   subroutine place_cells(n, xs, ys, cell_members, vol, l, omega, u, v, sh, nstrip, strip_first, &
-                         with_laplacian, moving, with_velocity)
+                         with_laplacian, moving, with_velocity, with_omega)
     integer(ip), intent(in) :: n, nstrip, cell_members(n), strip_first(nstrip + 1)
     real(dp), intent(in) :: xs(n), ys(n), vol(n), l(n), omega(*), u(*), v(*)
     type(shape_t), intent(in) :: sh
     logical, intent(in) :: with_laplacian, moving, with_velocity
+    logical, intent(in), optional :: with_omega  ! omega given (default): the artificial viscosity has none
     integer(ip) :: s, k, b, p, m, e
     real(dp) :: il
+    logical :: grad_h
+
+    grad_h = .true.
+    if (present(with_omega)) grad_h = with_omega
 
     m = n + nstrip * pad
     if (allocated(placed)) then
@@ -609,7 +654,7 @@ contains
         il = 1.0_dp / l(b)
         xc(p) = xs(k); yc(p) = ys(k); vc(p) = vol(b); ic(p) = il
         gc(p) = sh%cg * il**(sh%dims + 1)
-        oc(p) = 1.0_dp / omega(b)
+        if (grad_h) oc(p) = 1.0_dp / omega(b)
         if (with_laplacian) lc(p) = sh%cl * il**(sh%dims + 2)
         if (moving) then
           uc(p) = u(b); wc(p) = v(b)
@@ -755,7 +800,7 @@ contains
     top = maxval(reach)
     inv_cs = 1.0_dp / cs
     beyond2 = 4.0_dp * top * top + 1.0_dp
-    rows = ceiling(top * inv_cs * (1.0_dp + 1.0e-9_dp) + margin) + 1
+    rows = ceiling(radius_in_cells(top, inv_cs)) + 1
   end subroutine sweep_setup
 
   !> Earth-pressure accelerations with per-particle lengths (see the module's comment): adds
@@ -846,11 +891,11 @@ contains
     type(shape_t), intent(in) :: sh
     real(dp), intent(inout) :: ax(nt), ay(nt)
     integer(ip) :: i, rows
-    real(dp) :: inv_cs, beyond2
+    real(dp) :: inv_cs, beyond2, none(1)
 
     if (n == 0) return
-    call place_cells(n, xs, ys, cell_members, vol, l, spread(1.0_dp, 1, n), u, v, sh, nstrip, strip_first, &
-                     .false., .true., .false.)
+    call place_cells(n, xs, ys, cell_members, vol, l, none, u, v, sh, nstrip, strip_first, &
+                     .false., .true., .false., with_omega=.false.)
     call place_field(n, nstrip, strip_first, cell_members, l, lnc, 17)
     call place_field(n, nstrip, strip_first, cell_members, depth, dc, 18)
     call place_field(n, nstrip, strip_first, cell_members, wave, cc, 19)

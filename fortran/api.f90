@@ -519,16 +519,20 @@ subroutine particle_lengths(nt, n, ncol, xs, ys, cell_members, xmin, ymin, cs, n
                     make_shape(family, dims), b, l_cap, tol, max_iter, l, h, omega, status)
 end subroutine particle_lengths
 
-! The reach of each cell for the per-particle pair sweeps (adaptive_smoothing::cell_reach).
-subroutine cell_reach(n, ncell, sup, cell_members, cs, ncx, ncy, cell_start, reach)
+! The reach of each cell for the per-particle pair sweeps (adaptive_smoothing::cell_reach),
+! and strips as high as the sweeps need for it.
+subroutine reach_and_strips(n, ncell, nfirst, sup, cell_members, cs, ncx, ncy, cell_start, reach, nstrip, &
+                            strip_first)
   use, intrinsic :: iso_c_binding, only: c_int, c_double
-  use adaptive_smoothing, only: reach_impl => cell_reach
+  use adaptive_smoothing, only: reach_impl => reach_and_strips
   implicit none
-  integer(c_int), intent(in) :: n, ncell, ncx, ncy, cell_members(n), cell_start(ncell + 1)
+  integer(c_int), intent(in) :: n, ncell, nfirst, ncx, ncy, cell_members(n), cell_start(ncell + 1)
   real(c_double), intent(in) :: sup(n), cs
   real(c_double), intent(inout) :: reach(ncell)
-  call reach_impl(n, sup, cell_members, cs, ncx, ncy, cell_start, reach)
-end subroutine cell_reach
+  integer(c_int), intent(out) :: nstrip
+  integer(c_int), intent(inout) :: strip_first(nfirst)
+  call reach_impl(n, sup, cell_members, cs, ncx, ncy, cell_start, reach, nstrip, strip_first)
+end subroutine reach_and_strips
 
 subroutine adaptive_neighbour_list(n, nt, xs, ys, place, cell_of, cs, ncx, ncy, cell_start, cell_members, &
                                    sup, cap, nstart, nbr, counts, needed, ntot)

@@ -29,7 +29,7 @@ module binning
   use parallel_thresholds, only: min_pair_targets, min_pair_work
   implicit none
   private
-  public :: build_cells, stencil_ranges, build_neighbour_list, build_strips
+  public :: build_cells, stencil_ranges, build_neighbour_list, build_strips, strips_of_height
 
   !> Cells per support radius; the driver sizes the cells from it (dasph.engine.cell_side,
   !> side = support / cells_per_support enlarged by a relative 1e-12).
@@ -268,17 +268,27 @@ contains
     integer(ip), intent(in) :: ncx, ncy, cell_start(ncx * ncy + 1)
     integer(ip), intent(out) :: nstrip
     integer(ip), intent(out) :: strip_first(*)
+
+    call strips_of_height(ceiling(support / cs), ncx, ncy, cell_start, nstrip, strip_first)
+  end subroutine build_strips
+
+  !> Strips at least rows cell rows (in 1-D, cells) high, as build_strips: for sweeps that
+  !> say themselves how many rows a particle's pairs span (adaptive_smoothing::cell_reach).
+  subroutine strips_of_height(rows, ncx, ncy, cell_start, nstrip, strip_first)
+    integer(ip), intent(in) :: rows, ncx, ncy, cell_start(ncx * ncy + 1)
+    integer(ip), intent(out) :: nstrip
+    integer(ip), intent(out) :: strip_first(*)
     integer, parameter :: max_strips = 128
     integer(ip) :: s, lines, height, cells_per_line
 
     lines = merge(ncy, ncx, ncy > 1)
     cells_per_line = merge(ncx, 1, ncy > 1)
-    height = max(ceiling(support / cs), (lines + max_strips - 1) / max_strips)
+    height = max(rows, (lines + max_strips - 1) / max_strips)
     nstrip = (lines + height - 1) / height
     do s = 1, nstrip
       strip_first(s) = cell_start((s - 1) * height * cells_per_line + 1)
     end do
     strip_first(nstrip + 1) = cell_start(ncx * ncy + 1)
-  end subroutine build_strips
+  end subroutine strips_of_height
 
 end module binning

@@ -23,7 +23,7 @@ module kernel_sums
   public :: pair_sums, artificial_viscosity_sums, velocity_gradient_from_sums, add_viscous_acceleration
   public :: fluid_mean_depth, depth_at_points
   ! the cell sweeps' layout and helpers, shared with adaptive_smoothing's sweeps
-  public :: reserve, lanes, pad
+  public :: reserve, lanes, pad, far, chord_margin
 
   ! Work arrays of pair_sums in cell order, kept between calls so that a step does not
   ! allocate (and fault in) fresh pages: positions, volumes and velocities (padded by a
@@ -45,6 +45,12 @@ module kernel_sums
   ! colour writes: the stores need no mask (AVX2 has no cheap masked store, and gcc
   ! left the loop scalar for the conditional ones).
   integer, parameter :: pad = lanes - 1
+  ! padding positions: far from every particle (their squares stay finite), zero volume
+  real(dp), parameter :: far = 1.0e150_dp
+  ! widening of the sweeps' chords and reaches (cells), far more than the rounding of the
+  ! positions in cells, so that a row clipped to a support's disc never leaves out a pair
+  ! within the support (the candidates beyond it weigh zero)
+  real(dp), parameter :: chord_margin = 1.0e-6_dp
 
 contains
 
@@ -182,21 +188,16 @@ contains
     type(kernel_t), intent(in) :: kern
     logical, intent(in) :: with_velocity, with_viscous, shock
     integer(ip), intent(out) :: status
-    ! padding positions: far from every particle (their squares stay finite), zero volume
-    real(dp), parameter :: far = 1.0e150_dp
     integer(ip) :: i, k, b, s, p, m, reach
     integer(lp) :: work
     real(dp) :: w0, q, inv_cs, radius, band, soft
     logical :: moving
     ! The half-width (cells) of the support's disc around a particle in row d above its
     ! own, by the particle's height in its cell row in disc_bins bins: the disc's width
-    ! at the bin's top, widened by the margin (far more than the rounding of the
-    ! positions in cells), so that a row clipped to it never leaves out a pair within
-    ! the support (the candidates beyond it weigh zero); -1 where the row lies beyond.
+    ! at the bin's top, widened by chord_margin; -1 where the row lies beyond.
     ! The corners of the 7 x 7 cells lie beyond the support: 12.8 -> 10.4 vectors of
     ! candidates per particle at 1e5 in 2-D, B = 4.
     integer, parameter :: disc_bins = 64
-    real(dp), parameter :: margin = 1.0e-6_dp
     real(dp) :: disc_half(0:cells_per_support, 0:disc_bins - 1)
     integer :: d
 
@@ -214,8 +215,8 @@ contains
     radius = kern%support * inv_cs
     do i = 0, disc_bins - 1
       do d = 0, cells_per_support
-        band = max(d - real(i + 1, dp) / disc_bins - margin, 0.0_dp)
-        disc_half(d, i) = merge(sqrt(max(radius * radius - band * band, 0.0_dp)) + margin, -1.0_dp, &
+        band = max(d - real(i + 1, dp) / disc_bins - chord_margin, 0.0_dp)
+        disc_half(d, i) = merge(sqrt(max(radius * radius - band * band, 0.0_dp)) + chord_margin, -1.0_dp, &
                                 band < radius)
       end do
     end do
@@ -358,7 +359,9 @@ contains
     real(dp), allocatable, intent(inout) :: a(:)
     integer(ip), intent(in) :: m
     integer, intent(in) :: place
-    integer, parameter :: stagger = 28  ! reals: 224 bytes, 18 arrays within 4096 bytes
+    ! reals: 192 bytes, 21 arrays within 4096 bytes (kernel_sums' sweeps use places 0-17,
+    ! adaptive_smoothing's 0-19)
+    integer, parameter :: stagger = 24
 
     if (allocated(a)) then
       if (ubound(a, 1) >= m) return

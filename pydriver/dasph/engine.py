@@ -232,10 +232,12 @@ class Neighbours:
         self.sup = self._buffer("sup", max(n, 1), np.float64)
         self.sup[:n] = sup[:n]
         self.cell_reach = self._buffer("cell_reach", ncell, np.float64)
-        _core.cell_reach(self.sup[:n], self.cell_members, self.cs, self.ncx, self.ncy, self.cell_start,
-                         self.cell_reach, n=n, ncell=ncell)
-        # a little over the largest reach: the sweeps widen each chord by 1e-6 cells
-        self._strips(float(self.cell_reach.max()) * (1.0 + 1e-9) + 1e-5 * self.cs if n else self.cs)
+        self._strip_room()
+        # the strips as high as the rows the sweeps take for this reach (the one radius in cells
+        # of adaptive_smoothing::radius_in_cells)
+        self.nstrip = int(_core.reach_and_strips(self.sup[:n], self.cell_members, self.cs, self.ncx, self.ncy,
+                                                 self.cell_start, self.cell_reach, self.strip_first, n=n,
+                                                 ncell=ncell, nfirst=len(self.strip_first)))
         self.reach_current = True
 
     def build_adaptive(self, nt: int, sup: np.ndarray) -> None:
@@ -278,11 +280,15 @@ class Neighbours:
             self._buffers[name] = buf
         return buf[:n]
 
-    def _strips(self, support: float) -> None:
-        """Strips of cell rows (binning::build_strips): ranges of the cell order."""
+    def _strip_room(self) -> None:
+        """strip_first large enough for the strips of the grid binned last."""
         nfirst = max(self.ncx, self.ncy) + 2
         if len(self.strip_first) < nfirst:
             self.strip_first = np.zeros(int(1.5 * nfirst) + 2, np.int32)
+
+    def _strips(self, support: float) -> None:
+        """Strips of cell rows (binning::build_strips): ranges of the cell order."""
+        self._strip_room()
         self.nstrip = int(_core.build_strips(self.cs, support, self.ncx, self.ncy, self.cell_start,
                                              self.strip_first, nfirst=len(self.strip_first)))
 
