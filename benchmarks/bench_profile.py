@@ -2,11 +2,11 @@
 loops are from the machine's limits.
 
 1. Each phase of `Simulation.step` timed on its own, with the arguments the
-   solver uses (neighbour search: binning, the one-pass rebuild from last step's
-   counts, and for comparison the first build that counts and then fills; the
-   fused depth-and-gradient sum; the per-particle updates; the
-   re-sort by cell done every 25 steps), 1 and 2 threads, minimum of repeats.
-   What the phases do not account for is the Python glue.
+   solver uses (the binning into cells and strips; the one sweep of the pair sums
+   straight from the cells, no neighbour lists; the per-particle updates of the
+   kick-drift-kick step; the re-sort by cell done every 25 steps), 1 and 2
+   threads, minimum of repeats.  What the phases do not account for is the
+   Python between the calls.
 2. cProfile of a few steps (the Python side).
 3. Machine limits measured here: memory copy bandwidth and dgemm rate (one
    thread), against which the pair loops' arithmetic and traffic are set, plus
@@ -57,72 +57,55 @@ def machine_limits() -> dict:
     return out
 
 
-def candidate_checks(nb) -> int:
-    """Distance tests of one neighbour-search pass: every particle against the particles
-    after it in cell order within the block of cells that covers its support (7 x 7 cells
-    of a third of the support in 2-D, 7 cells in 1-D): the rest of its own row in the
-    block, and the block's rows above."""
-    import math
-    import numpy as np
-    reach = math.ceil(nb.support / nb.cs)
-    n, ncx, ncy = nb.n, nb.ncx, nb.ncy
-    start = nb.cell_start.astype(np.int64)              # 1-based positions, one per cell + 1
-    c = nb.cell_of[:n].astype(np.int64) - 1
-    ix, iy = c % ncx, c // ncx
-    right = np.minimum(ix + reach, ncx - 1)
-    left = np.maximum(ix - reach, 0)
-    total = int(np.sum(start[right + ncx * iy + 1] - (nb.place[:n] + 1)))
-    for dy in range(1, reach + 1):
-        row = iy + dy
-        ok = row < ncy
-        total += int(np.sum(start[right[ok] + ncx * row[ok] + 1] - start[left[ok] + ncx * row[ok]]))
-    return total
-
-
 def phases(sim, snap, repeats: int) -> dict:
-    """Seconds of each phase of one step (minimum over repeats)."""
+    """Seconds of each phase of one step (minimum over repeats), as Simulation.step calls them
+    (kick-drift-kick: binning, the one pair sweep, the bed, the accelerations, two half
+    kicks, the drift, two finite checks a step); what they leave of the whole step is the
+    Python between the calls."""
     import numpy as np
-    from dasph import _core, engine
+    from dasph import engine
     p, nb, kern = sim.p, sim.nb, sim.kernel
     nf = p.n_fluid
-    x, y, vol = sim.all_particles("x"), sim.all_particles("y"), sim.all_particles("vol")
-    grad = next(t for t in sim.terms if hasattr(t, "gradient_buffers"))
-
-    def first_build():  # no counts from a previous step: count, then fill
-        nb.forget()
-        nb.build(x, y, p.n, kern.support)
-
-    dt = sim.stable_dt()
-    out = {}
+    x, y = sim.all_particles("x"), sim.all_particles("y")
     rewind(sim, snap)
+    dt = sim.stable_dt()
     sim.neighbours_and_depth()
     sim.bed_state()
-    tests = {
-        "binning (build_cells)": lambda: nb.bin(x, y, kern.support),
-        "neighbour search, whole (one pass, last counts)": lambda: nb.build(x, y, p.n, kern.support),
-        "neighbour search, first build (count + fill)": first_build,
-        "depth and gradient sum (one pass)": lambda: engine.depth_and_gradient_sum(
-            nb, vol, kern, p.h, *grad.gradient_buffers(), nt=nf),
-        "bed state (g cos theta)": sim.bed_state,
-        "time-step limit": sim.stable_dt,
-        "save state for a retry": sim._save,
-        "gravity, pressure, velocity, position updates": lambda: (sim._advance(dt), sim._restore()),
-        "restore (only to repeat the update)": sim._restore,
-        "finite check": sim._finite,
-        "smoothing length": sim.smoothing_length,
-    }
-    for name, fn in tests.items():
-        out[name] = best_of(fn, repeats)[0]
-        nb.build(x, y, p.n, kern.support)  # leave the lists whole for the next phase
-    out["gravity, pressure, velocity, position updates"] -= out["restore (only to repeat the update)"]
-    del out["restore (only to repeat the update)"]
+
+    def pair_sums():  # as neighbours_and_depth calls it
+        grad = sim._gradient_term.gradient_buffers() if sim._gradient_term else (np.empty(nf), np.empty(nf))
+        engine.pair_sums(nb, sim.all_particles("u"), sim.all_particles("v"), sim.all_particles("vol"), kern, p.h,
+                         *grad, nt=nf, velocity=sim._velocity_buffers, viscous=sim._viscous_buffers)
+
+    def accelerations():  # gravity along the bed and the drive terms (the pressure gradient)
+        engine._core.set_gravity(sim.g, sim.sin_t, sim.ax, sim.ay, n=nf)
+        for t in sim._hooks["drive"]:
+            t.drive(sim, dt)
+
+    # (phase, function, calls a step)
+    tests = [
+        ("binning (cells and strips)", lambda: nb.bin_for_sums(x, y, p.n, kern.support), 1),
+        ("pair sweep (depth and its gradient, each pair once)", pair_sums, 1),
+        ("bed state (g cos theta)", sim.bed_state, 1),
+        ("time-step limit", sim.stable_dt, 1),
+        ("save state for a retry", sim._save, 1),
+        ("gravity and pressure accelerations", accelerations, 1),
+        ("half kick (x2)", lambda: sim._kick(0.5 * dt), 2),
+        ("drift", lambda: engine._core.drift_positions(dt, p.u[:nf], p.v[:nf], p.x[:nf], p.y[:nf], n=nf), 1),
+        ("finite checks (x2)", lambda: (sim._finite(), sim._finite(("u", "v"))), 1),
+        ("smoothing length", sim.smoothing_length, 1),
+    ]
+    out = {}
+    for name, fn, calls in tests:
+        rewind(sim, snap)
+        sim.neighbours_and_depth()
+        out[name] = calls * best_of(fn, repeats)[0]
 
     def resort():
         rewind(sim, snap)
         t0 = time.perf_counter()
         sim.sort_by_cell()
         return time.perf_counter() - t0
-    sim.neighbours_and_depth()
     out["re-sort by cell (1/25 steps, amortised)"] = min(resort() for _ in range(repeats)) / sim.reorder_every
     rewind(sim, snap)
     out["whole step"] = best_of(lambda: (rewind(sim, snap), sim.step()), repeats)[0]
@@ -287,8 +270,7 @@ def main(argv=None):
     sim.neighbours_and_depth()
     nb = sim.nb
     pairs = nb.ordered_pair_count()  # ordered, self included (the throughput tables' unit)
-    owned = nb.ntot                  # each pair once: what the lists hold and the sums evaluate
-    cand = candidate_checks(nb)
+    owned = (pairs - sim.p.n) // 2   # each pair once, as the sweep evaluates them
     prof, calls = python_profile(sim, snap)
     base = baseline_phases(sim, snap)
     again = machine_limits()  # the host's other guests vary; keep the better of two measurements
@@ -297,9 +279,7 @@ def main(argv=None):
     small = scene_profile("lab_sand")
 
     names = [k for k in ph[1] if k != "whole step"]
-    # parts of a phase, or alternatives to one, that the step does not add on top
-    split = {"binning (build_cells)", "neighbour search, first build (count + fill)"}
-    accounted = {th: sum(ph[th][k] for k in names if k not in split) for th in (1, 2)}
+    accounted = {th: sum(ph[th][k] for k in names) for th in (1, 2)}
     rows = []
     for k in names:
         rows.append({"phase": k, "ms_1t": 1e3 * ph[1][k], "ms_2t": 1e3 * ph[2][k],
@@ -316,28 +296,19 @@ def main(argv=None):
 
     # pair-loop efficiency against the measured machine limits (one thread)
     loops = {}
-    for key, phase in (("pair_sums (depth and gradient)", "depth and gradient sum (one pass)"),):
+    for key, phase in (("pair_sums (depth and gradient)", "pair sweep (depth and its gradient, each pair once)"),):
         t = ph[1][phase]
         f = FLOPS[key]
         ns = 1e9 * t / owned
         gflops = f["flops"] * owned / t / 1e9
         loops[key] = {"ns_per_owned_pair": ns, "ns_per_ordered_pair": 1e9 * t / pairs, "GFLOPs": gflops,
                       "flops_per_owned_pair": f,
-                      "share_of_dgemm": gflops / limits["dgemm_GFLOPs_1thread"],
-                      "index_stream_GBps": 4 * owned / t / 1e9,
-                      "share_of_copy_bandwidth_index_only": 4 * owned / t / 1e9 / limits["copy_GBps"],
-                      "memory_bound_ms_index_only": 1e3 * 4 * owned / (limits["copy_GBps"] * 1e9)}
-    t_whole = ph[1]["neighbour search, whole (one pass, last counts)"]
-    search = {"pairs_owned": owned, "candidate_checks_per_pass": cand, "hit_ratio": owned / cand,
-              "passes": 1, "ns_per_candidate_check": 1e9 * t_whole / cand,
-              "first_build_ms": 1e3 * ph[1]["neighbour search, first build (count + fill)"]}
+                      "share_of_dgemm": gflops / limits["dgemm_GFLOPs_1thread"]}
     asm = loop_inspection()
-    say(f"pairs {owned:,} owned ({pairs:,} ordered, {pairs / sim.p.n_fluid:.1f} per particle); neighbour search tests {cand:,} candidates "
-        f"per pass (hit ratio {search['hit_ratio']:.2f}), 1 pass per step, {search['ns_per_candidate_check']:.2f} ns per test")
+    say(f"pairs {owned:,} owned ({pairs:,} ordered, {pairs / sim.p.n_fluid:.1f} per particle)")
     for key, d in loops.items():
         say(f"{key}: {d['ns_per_owned_pair']:.2f} ns per owned pair, {d['GFLOPs']:.2f} GFLOP/s = {100 * d['share_of_dgemm']:.1f} % of "
-            f"dgemm ({limits['dgemm_GFLOPs_1thread']:.1f}); index stream {d['index_stream_GBps']:.2f} GB/s = "
-            f"{100 * d['share_of_copy_bandwidth_index_only']:.1f} % of copy bandwidth ({limits['copy_GBps']:.1f} GB/s)")
+            f"dgemm ({limits['dgemm_GFLOPs_1thread']:.1f})")
     say(f"compiled pair loop: {asm}")
     say("Python side (cProfile, per step):")
     say(markdown_table(prof[:10], [("function", "function", ""), ("calls_per_step", "calls", ".0f"),
@@ -355,7 +326,7 @@ def main(argv=None):
                                            ("tottime_ms_per_step", "own ms", ".3f"),
                                            ("cumtime_ms_per_step", "cum ms", ".3f")]))
     write_record("profile", {"N": sim.p.n_fluid, "dims": 2, "B": 4.0, "phases_s": ph, "rows": rows,
-                             "machine_limits": limits, "pair_loops": loops, "neighbour_search": search,
+                             "machine_limits": limits, "pair_loops": loops,
                              "compiled_loop": asm, "cprofile_top": prof, "python_calls_per_step": calls,
                              "load": load.result, "disturbed": disturbed,
                              "contention": hog, "small_scene": small, "baseline_phases_s": base})
