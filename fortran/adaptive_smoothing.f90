@@ -93,29 +93,6 @@ contains
     radius_in_cells = sup * inv_cs * (1.0_dp + 1.0e-9_dp) + chord_margin
   end function radius_in_cells
 
-  !> The columns jx0..jx1 (from 0; nsub a cell, ncol in all) of cell row jy that the disc of
-  !> radius rad (cells) around (fx, fy) (cells from the grid's corner) meets, its chord widened
-  !> by chord_margin; beyond: the row lies outside the disc (jx0 > jx1 also where the chord
-  !> misses the grid).
-  pure subroutine chord_columns(fx, fy, jy, rad, nsub, ncol, jx0, jx1, beyond)
-    real(dp), intent(in) :: fx, fy, rad
-    integer(ip), intent(in) :: jy, nsub, ncol
-    integer(ip), intent(out) :: jx0, jx1
-    logical, intent(out) :: beyond
-    real(dp) :: band, half
-
-    ! the distance from the point to the row's nearest edge (0 in its own row)
-    band = max(real(jy, dp) - fy, fy - real(jy + 1, dp), 0.0_dp)
-    beyond = band >= rad
-    if (beyond) then
-      jx0 = 0
-      jx1 = -1
-      return
-    end if
-    half = sqrt(rad * rad - band * band) + chord_margin
-    jx0 = max(int(floor((fx - half) * nsub)), 0)
-    jx1 = min(int(floor((fx + half) * nsub)), ncol - 1)
-  end subroutine chord_columns
 
   pure function make_shape(family, dims) result(sh)
     integer, intent(in) :: family, dims
@@ -486,9 +463,8 @@ contains
       real(dp), intent(in) :: ls
       real(dp), allocatable, intent(inout) :: r2(:), vb(:)
       integer(ip), intent(out) :: m
-      real(dp) :: xa, ya, fx, fy, rad, dx, dy
-      integer(ip) :: ix, iy, jy, jx0, jx1, mr, nr, r
-      logical :: beyond
+      real(dp) :: xa, ya, fx, fy, rad, band, half, dx, dy
+      integer(ip) :: ix, iy, jy, jx0, jx1, mr, shift, nr, r
       integer(ip) :: c0(2 * ceiling(sh%supf * ls * inv_cs) + 3), c1(2 * ceiling(sh%supf * ls * inv_cs) + 3)
       integer(lp) :: k0, k1, kend, j, p
 
@@ -500,11 +476,18 @@ contains
       iy = min(max(int(fy), 0), ncy - 1)
       rad = radius_in_cells(sh%supf * ls, inv_cs)
       mr = ceiling(rad)
+      ! added before truncating to an integer, so that int() rounds down (fx - half > -mr - 1)
+      shift = nsub * (mr + 2)
       ! the rows' column ranges first, then their ends in cell order: the loads of
       ! column_start (a cache miss each, often) then overlap instead of waiting in turn
       nr = 0
       do jy = max(iy - mr, 0), min(iy + mr, ncy - 1)
-        call chord_columns(fx, fy, jy, rad, nsub, nsub * ncx, jx0, jx1, beyond)
+        ! the distance (cells) from the particle to the row's nearest edge, and its chord
+        band = max(real(jy, dp) - fy, fy - real(jy + 1, dp), 0.0_dp)
+        if (band >= rad) cycle
+        half = sqrt(rad * rad - band * band) + chord_margin
+        jx0 = max(int((fx - half) * nsub + shift) - shift, 0)
+        jx1 = min(int((fx + half) * nsub + shift) - shift, nsub * ncx - 1)
         if (jx0 > jx1) cycle
         nr = nr + 1
         c0(nr) = jx0 + nsub * ncx * jy + 1

@@ -12,17 +12,17 @@
     integer(ip) :: s, t, colour, r, nr, ix, iy, d, jx0, jx1
     integer(lp) :: k, k0, k1, kend, j, tp, send, off
     integer(lp), allocatable :: pa(:), pb(:)
-    real(dp) :: fx, fy, rad
+    real(dp) :: fx, fy, rad, band, half
     real(dp) :: dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py
     real(dp) :: xa, ya, va, ila, ga, oa, fla, ua, wa, la, da, ca
     real(dp) :: axx, axy, ayy, bxx, bxy, byy, cxx, cxy, cyy
-    logical :: live, ghost_a, beyond
+    logical :: live, ghost_a
     real(dp), dimension(lanes) :: gx, gy, sxx, sxy, syx, syy, su, sv
 
     do colour = 1, 2
       !$omp parallel if(n >= min_pair_targets) &
       !$omp private(pa, pb, t, tp, r, nr, ix, iy, d, jx0, jx1, k, k0, k1, kend, j, send, off, fx, fy, rad) &
-      !$omp private(beyond, dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py) &
+      !$omp private(band, half, dx, dy, r2, rr, ir, ea, eb, fa, fb, fp, fm, lw, vb, vm, du, dv, vr, lab, pij, px, py) &
       !$omp private(xa, ya, va, ila, ga, oa, fla, ua, wa, la, da, ca, axx, axy, ayy, bxx, bxy, byy, cxx, cxy, cyy) &
       !$omp private(live, ghost_a) &
       !$omp private(gx, gy, sxx, sxy, syx, syy, su, sv)
@@ -42,8 +42,11 @@
           off = (s - 1) * pad
           nr = 0
           do d = 0, min(ceiling(rad), ncy - 1 - iy)
-            call chord_columns(fx, fy, iy + d, rad, nsub, nsub * ncx, jx0, jx1, beyond)
-            if (beyond) exit
+            band = merge(0.0_dp, max(real(iy + d, dp) - fy, 0.0_dp), d == 0)
+            if (band >= rad) exit
+            half = sqrt(rad * rad - band * band) + chord_margin
+            jx0 = max(int(floor((fx - half) * nsub)), 0)
+            jx1 = min(int(floor((fx + half) * nsub)), nsub * ncx - 1)
             if (jx0 > jx1) cycle
             k1 = max(int(column_start(jx0 + nsub * ncx * (iy + d) + 1), lp), t + 1)
             kend = column_start(jx1 + nsub * ncx * (iy + d) + 2) - 1

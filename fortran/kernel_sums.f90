@@ -359,9 +359,10 @@ contains
     real(dp), allocatable, intent(inout) :: a(:)
     integer(ip), intent(in) :: m
     integer, intent(in) :: place
-    ! reals: 192 bytes, 21 arrays within 4096 bytes (kernel_sums' sweeps use places 0-17,
-    ! adaptive_smoothing's 0-19)
-    integer, parameter :: stagger = 24
+    ! reals: 224 bytes, 18 places within 4096 bytes (kernel_sums' sweeps use 0-17); the
+    ! per-particle sweeps' places 18 and 19 wrap to 4032 and 160 bytes, apart from every
+    ! array a sweep stores to (24 reals, 21 places a page, measured no different)
+    integer, parameter :: stagger = 28
 
     if (allocated(a)) then
       if (ubound(a, 1) >= m) return
