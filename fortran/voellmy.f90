@@ -30,15 +30,15 @@ contains
     real(dp), intent(in) :: dt, g, inv_xi, gn(n), h(n), tan_phi(n)
     real(dp), intent(inout) :: u(n), v(n)
     integer(ip) :: i
-    real(dp) :: a
 
-    !$omp parallel do schedule(static) if(n >= min_pointwise) private(a)
+    !$omp parallel do simd schedule(static) if(n >= min_pointwise)
     do i = 1, n
-      a = 0.0_dp
-      if (h(i) > 0.0_dp) a = dt * g * inv_xi / h(i)
-      call resist(dt * gn(i) * tan_phi(i), a, u(i), v(i))
+      ! no turbulent part where h = 0 (a fluid particle's depth never is: its own kernel's
+      ! weight), by a factor 1 for every depth above 1e-300 and 0 at 0 instead of a select
+      call resist(dt * gn(i) * tan_phi(i), &
+                  dt * g * inv_xi / max(h(i), 1.0e-300_dp) * min(h(i) * 1.0e300_dp, 1.0_dp), u(i), v(i))
     end do
-    !$omp end parallel do
+    !$omp end parallel do simd
   end subroutine voellmy_friction
 
   !> Eq. 26 as printed: the turbulent deceleration gn |U|^2 / xi, independent of depth
@@ -49,31 +49,29 @@ contains
     real(dp), intent(inout) :: u(n), v(n)
     integer(ip) :: i
 
-    !$omp parallel do schedule(static) if(n >= min_pointwise)
+    !$omp parallel do simd schedule(static) if(n >= min_pointwise)
     do i = 1, n
       call resist(dt * gn(i) * tan_phi(i), dt * gn(i) * inv_xi, u(i), v(i))
     end do
-    !$omp end parallel do
+    !$omp end parallel do simd
   end subroutine voellmy_friction_printed
 
   !> One particle: Coulomb speed loss dw (m/s), then the implicit turbulent step with
-  !> a = dt x (turbulent deceleration / |U|^2) (s/m); a <= 0 means no turbulent part.
+  !> a = dt x (turbulent deceleration / |U|^2) (s/m); a = 0 means no turbulent part.
+  !> Without a branch or a select on a comparison of reals (gcc will not if-convert those
+  !> under -ftrapping-math), so that the loops vectorise (1.03 -> 0.3 ms a call at 1e5):
+  !> a = 0 gives 2 w / (1 + sqrt(1)) = w exactly; a particle the Coulomb loss stops has
+  !> w = 0, so its scale is 0 and its velocity +0 (the + 0 turns a -0 into +0).
   elemental subroutine resist(dw, a, u, v)
     real(dp), intent(in) :: dw, a
     real(dp), intent(inout) :: u, v
     real(dp) :: speed, w, scale
 
     speed = sqrt(u * u + v * v)
-    w = speed - dw
-    if (w <= 0.0_dp) then
-      u = 0.0_dp
-      v = 0.0_dp
-      return
-    end if
-    if (a > 0.0_dp) w = 2.0_dp * w / (1.0_dp + sqrt(1.0_dp + 4.0_dp * a * w))
-    scale = w / speed
-    u = u * scale
-    v = v * scale
+    w = max(speed - dw, 0.0_dp)
+    scale = 2.0_dp * w / (1.0_dp + sqrt(1.0_dp + 4.0_dp * a * w)) / max(speed, tiny(1.0_dp))
+    u = u * scale + 0.0_dp
+    v = v * scale + 0.0_dp
   end subroutine resist
 
 end module voellmy
