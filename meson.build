@@ -49,7 +49,10 @@ physics_sources = files(
 # -fno-split-loops: the pair sweep pads each row of candidates to whole vectors with lanes
 # masked by a test on the index; split at that test, the loop fell back to a scalar one
 # for rows shorter than a vector pair (kernel_sums::pair_sums)
-fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno', '-fno-split-loops']
+# -fno-semantic-interposition: the core is a Python extension, whose symbols nothing
+# interposes; without it -fPIC keeps every public module procedure (earth_pressure's bounds,
+# say) out of line in its own module's loops, which then stay scalar
+fortran_args = ['-O3', '-funroll-loops', '-fno-math-errno', '-fno-split-loops', '-fno-semantic-interposition']
 if get_option('native')
   # The core is built on the machine that runs it (make setup), so its vector units can be used.
   fortran_args += ['-march=native']
