@@ -46,7 +46,7 @@ def engine_arrays(sim) -> dict:
             for v in obj:
                 visit(where, v, depth + 1)
 
-    visit("neighbour lists", vars(sim.nb))
+    visit("cells (Neighbours: positions in cell order, cells, columns, strips)", vars(sim.nb))
     visit("particle state", vars(sim.p))
     visit("step buffers", {k: v for k, v in vars(sim).items() if k not in ("p", "nb", "terms")})
     for t in sim.terms:
@@ -77,8 +77,6 @@ def child(kind: str, dims: int, n: int) -> dict:
         for _ in range(3):
             sim.step()
         out["N"] = sim.p.n_fluid
-        out["pairs_owned"] = sim.nb.ntot  # each pair once: the list holds these
-        out["neighbour_list_bytes_used"] = 4 * sim.nb.ntot
         out["arrays_bytes"] = engine_arrays(sim)
     else:  # the baseline with its allocator (steady_allocator); the engine's child keeps glibc's default
         bl = baseline_module()
@@ -128,12 +126,10 @@ def main(argv=None):
             r["pairs_per_particle"] = r["pairs"] / r["N"]
             if "arrays_bytes" in r:
                 r["array_bytes_per_particle"] = sum(r["arrays_bytes"].values()) / r["N"]
-                r["nbr_bytes_per_particle"] = r["neighbour_list_bytes_used"] / r["N"]
             rows.append(r)
             say(f"  {kind} {dims}-D N={r['N']:,}: {r['bytes_per_particle']:.0f} B/particle")
     cols = [("kind", "", ""), ("dims", "dims", "d"), ("N", "N", ",d"), ("pairs_per_particle", "pairs/particle", ".1f"),
             ("MB_peak_increase", "peak RSS increase (MiB)", ".0f"), ("bytes_per_particle", "bytes/particle", ".0f"),
-            ("nbr_bytes_per_particle", "of which nbr list", ".0f"),
             ("array_bytes_per_particle", "arrays held (capacity)", ".0f")]
     say(markdown_table(rows, cols))
     for r in rows:

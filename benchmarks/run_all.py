@@ -15,7 +15,7 @@ and the whole runs (the USGS scene at four times the paper's count, the parametr
 are reported from the last `make bench-usgs` (results/usgs.json, with its date): they take
 tens of minutes, so `make bench` does not rerun them.
 
-Writes benchmarks/results/summary.json.  Takes about 5 minutes when the machine
+Writes benchmarks/results/summary.json.  Takes about 10 minutes when the machine
 is quiet (15 at most, waiting included).
 Usage: python benchmarks/run_all.py [--quick] [--wait SECONDS] [--only NAME ...]
 """
@@ -143,7 +143,6 @@ def report() -> str:
         parts.append(markdown_table(mem["rows"], [
             ("kind", "", ""), ("dims", "dims", "d"), ("N", "N", ",d"), ("pairs_per_particle", "pairs/particle", ".1f"),
             ("MB_peak_increase", "peak RSS increase (MiB)", ".0f"), ("bytes_per_particle", "bytes/particle", ".0f"),
-            ("nbr_bytes_per_particle", "neighbour list (used)", ".0f"),
             ("array_bytes_per_particle", "arrays held (capacity)", ".0f")]))
         for r in mem["rows"]:
             if "arrays_bytes" in r:
