@@ -42,7 +42,7 @@
 !> neighbour count, about the same everywhere since l_i adapts to the local spacing, and the
 !> cells' reach is local: O(N).  No lists are kept (a Verlet skin of candidate lists cost 85
 !> against these sweeps' 42 ms a step at 2-D 1e5, docs/performance.md).  Strips at least the
-!> largest reach high (binning::build_strips) in two colours, as kernel_sums', never share a
+!> largest reach high (binning::strips_of_height, from cell_reach's rows) in two colours, as kernel_sums', never share a
 !> particle: the sums do not depend on the thread count.
 module adaptive_smoothing
   use dasph_kinds, only: dp, ip, lp
@@ -53,8 +53,7 @@ module adaptive_smoothing
   implicit none
   private
   public :: shape_t, make_shape, particle_lengths, adaptive_neighbour_list, adaptive_pair_sums, &
-            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, cell_reach, &
-            reach_and_strips
+            adaptive_pressure_sums, adaptive_artificial_viscosity, adaptive_point_sums, reach_and_strips
 
   real(dp), parameter :: pi = acos(-1.0_dp)
   ! search radius of a length's gather over the length tried (1.25 -> 1.03: the Newton step
@@ -133,42 +132,31 @@ contains
     end if
   end function weight
 
-  !> (dW/dr)/r of the gradient kernel (spiky; the Gaussian's own), with il = 1/l, ir = 1/r
-  !> (0 at r = 0; once per pair for both kernels) and the spiky's factor fg = cg il^(D+1)
-  !> (place_cells; the Gaussian reads neither ir nor fg).
-  pure elemental function gradient(sh, r, ir, il, fg) result(f)
+  !> (dW/dr)/r of the Gaussian, with il = 1/l (0 at r = 0; the polynomial kernels' terms
+  !> are written inline in the sweep, adaptive_sweep.inc).
+  pure elemental function gaussian_gradient(sh, r, il) result(f)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: r, ir, il, fg
-    real(dp) :: f, q, ia
+    real(dp), intent(in) :: r, il
+    real(dp) :: f, ia
 
-    if (sh%family == KERNEL_GAUSSIAN) then
-      ia = 2.0_dp * il
-      f = merge(-2.0_dp * ia * ia * sh%cw * ia**sh%dims * exp(-(r * ia)**2), 0.0_dp, &
-                r * il < 1.5_dp .and. r > 0.0_dp)
-    else
-      q = min(r * il, 1.0_dp)
-      f = fg * (1.0_dp - q)**2 * ir
-    end if
-  end function gradient
+    ia = 2.0_dp * il
+    f = merge(-2.0_dp * ia * ia * sh%cw * ia**sh%dims * exp(-(r * ia)**2), 0.0_dp, &
+              r * il < 1.5_dp .and. r > 0.0_dp)
+  end function gaussian_gradient
 
-  !> Laplacian of the viscous kernel, with il = 1/l and fl = cl il^(D+2) (place_cells; the
-  !> Gaussian does not read it).
-  pure elemental function laplacian(sh, r, il, fl) result(w)
+  !> Laplacian of the Gaussian, with il = 1/l (the viscous kernel's is inline in the sweep).
+  pure elemental function gaussian_laplacian(sh, r, il) result(w)
     type(shape_t), intent(in) :: sh
-    real(dp), intent(in) :: r, il, fl
+    real(dp), intent(in) :: r, il
     real(dp) :: w, ia, r2a
 
-    if (sh%family == KERNEL_GAUSSIAN) then
-      ia = 2.0_dp * il
-      r2a = (r * ia)**2
-      w = merge(sh%cw * ia**sh%dims * exp(-r2a) * ia * ia * (4.0_dp * r2a - 2.0_dp * sh%dims), 0.0_dp, &
-                r * il < 1.5_dp)
-    else
-      w = fl * (1.0_dp - min(r * il, 1.0_dp))
-    end if
-  end function laplacian
+    ia = 2.0_dp * il
+    r2a = (r * ia)**2
+    w = merge(sh%cw * ia**sh%dims * exp(-r2a) * ia * ia * (4.0_dp * r2a - 2.0_dp * sh%dims), 0.0_dp, &
+              r * il < 1.5_dp)
+  end function gaussian_laplacian
 
-  !> Cell (ix, iy) of particle i and the first, last cell column within reach.
+  !> Cell (ix, iy), from 0, of cell c.
   pure subroutine cell_xy(c, ncx, ix, iy)
     integer(ip), intent(in) :: c, ncx
     integer(ip), intent(out) :: ix, iy
@@ -353,7 +341,7 @@ contains
   end subroutine cell_reach
 
   !> cell_reach's reach with strips that hold it (binning::strips_of_height): the cells of
-  !> the last binning, strip_first as build_strips fills it.
+  !> the last binning, strip_first as binning::build_strips fills it.
   subroutine reach_and_strips(n, sup, cell_members, cs, ncx, ncy, cell_start, reach, nstrip, strip_first)
     integer(ip), intent(in) :: n, ncx, ncy, cell_members(n), cell_start(ncx * ncy + 1)
     real(dp), intent(in) :: sup(n), cs
@@ -688,7 +676,7 @@ contains
   !> velocity-gradient and viscous sums (as kernel_sums::pair_sums, the kernels averaged over
   !> the pair's two lengths), for the targets 1..nt; the depths come from particle_lengths.
   !> The set binned last (cells of nsub columns; reach: cell_reach), every particle's l and
-  !> Omega; strips (binning::build_strips) at least the largest reach high.
+  !> Omega; strips at least the largest reach high (reach_and_strips).
   subroutine adaptive_pair_sums(nt, n, xs, ys, cell_members, xmin, ymin, cs, ncx, ncy, nsub, column_start, &
                                 reach, u, v, vol, l, omega, sh, nstrip, strip_first, with_velocity, with_viscous, &
                                 nts, ntl, dhdx, dhdy, gxx, gxy, gyx, gyy, lu, lv)

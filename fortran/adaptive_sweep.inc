@@ -102,9 +102,8 @@
                 fa = ga * (ea * ea) * ir
                 fb = gc(k) * (eb * eb) * ir
               else
-                ir = merge(1.0_dp / max(rr, tiny(1.0_dp)), 0.0_dp, rr > 0.0_dp)
-                fa = gradient(sh, rr, ir, ila, ga)
-                fb = gradient(sh, rr, ir, ic(k), gc(k))
+                fa = gaussian_gradient(sh, rr, ila)
+                fb = gaussian_gradient(sh, rr, ic(k))
               end if
               if (pressure) then
                 ! 1/2 [P_a grad W(l_a)/Omega_a + P_b grad W(l_b)/Omega_b]: a ghost takes
@@ -159,7 +158,7 @@
                   if (polynomial) then
                     lw = 0.5_dp * (fla * ea + lc(k) * eb)
                   else
-                    lw = 0.5_dp * (laplacian(sh, rr, ila, fla) + laplacian(sh, rr, ic(k), lc(k)))
+                    lw = 0.5_dp * (gaussian_laplacian(sh, rr, ila) + gaussian_laplacian(sh, rr, ic(k)))
                   end if
                   du = (uc(k) - ua) * lw
                   dv = (wc(k) - wa) * lw

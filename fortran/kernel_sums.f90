@@ -349,7 +349,8 @@ contains
 
   end subroutine sweep_cells
 
-  !> Grows a work array of sweep_cells to at least m entries (its contents are not kept),
+  !> Grows a work array of the cell sweeps (sweep_cells here, adaptive_smoothing's) to at least
+  !> m entries (its contents are not kept),
   !> indices from 1 - place stagger: the arrays' entries k lie at different offsets
   !> within a 4 KiB page (place = 0, 1, ... for the arrays in turn).  Allocated alike,
   !> they all began at the same offset, so that every load of a candidate's sums after

@@ -1,6 +1,6 @@
 ! The sum of a sweep's per-lane partial sums, included (not compiled on its own) by each
-! module whose sweeps use it: a module procedure made public is exported from the shared
-! library and called through its PLT, not inlined (the global sweep took 12 % longer).
+! module whose sweeps use it: a procedure of another module is not inlined without link-time
+! optimisation (called from kernel_sums' public copy, the global sweep took 12 % longer).
   !> Sum of a sweep's per-lane partial sums, in lane order.
   pure real(dp) function lane_sum(a)
     real(dp), intent(in) :: a(:)

@@ -57,7 +57,7 @@ contains
   end subroutine voellmy_friction_printed
 
   !> One particle: Coulomb speed loss dw (m/s), then the implicit turbulent step with
-  !> a = dt x (turbulent deceleration / |U|^2) (s/m); a = 0 means no turbulent part.
+  !> a = dt x (turbulent deceleration / |U|^2) (s/m); a <= 0 means no turbulent part.
   !> Without a branch or a select on a comparison of reals (gcc will not if-convert those
   !> under -ftrapping-math), so that the loops vectorise (1.03 -> 0.3 ms a call at 1e5):
   !> a = 0 gives 2 w / (1 + sqrt(1)) = w exactly; a particle the Coulomb loss stops has
@@ -69,7 +69,7 @@ contains
 
     speed = sqrt(u * u + v * v)
     w = max(speed - dw, 0.0_dp)
-    scale = 2.0_dp * w / (1.0_dp + sqrt(1.0_dp + 4.0_dp * a * w)) / max(speed, tiny(1.0_dp))
+    scale = 2.0_dp * w / (1.0_dp + sqrt(1.0_dp + 4.0_dp * max(a, 0.0_dp) * w)) / max(speed, tiny(1.0_dp))
     u = u * scale + 0.0_dp
     v = v * scale + 0.0_dp
   end subroutine resist

@@ -225,7 +225,7 @@ class Neighbours:
     def adaptive_reach(self, sup: np.ndarray) -> None:
         """Each cell's reach for per-particle supports sup (adaptive_smoothing::cell_reach:
         the largest support whose disc meets the cell; each particle sweeps the candidates
-        after it within its cell's), and strips as high as the largest (binning::build_strips),
+        after it within its cell's), and strips as high as the rows it spans (reach_and_strips),
         for the adaptive pair sums of the set binned last."""
         require(sup)
         n, ncell = self.n, self.ncx * self.ncy

@@ -221,7 +221,9 @@ class Simulation:
         headroom for per-particle lengths (checked after their iteration, _adaptive_sums),
         rounded up to a power of 1.1 there: copies beyond every support have no pairs, and a
         margin that changes only when the supports grow past a step of it keeps the copies
-        the same set from step to step."""
+        the same set from step to step (it served the neighbour lists' reuse, now gone; kept
+        because dropping it moves the periodic per-particle runs at round-off, for no measured
+        gain)."""
         if not self.adaptive:
             return self.max_support()
         m = self.max_support() * self.COPY_HEADROOM

@@ -305,7 +305,7 @@ class ArtificialViscosity(Term):
         sim.copy_values(h)  # periodic copies: their source's depth and wave speed
         sim.copy_values(c)
         u, v, vol = sim.all_particles("u"), sim.all_particles("v"), sim.all_particles("vol")
-        if sim.adaptive:  # the pair-symmetric form over the lists by the larger support
+        if sim.adaptive:  # the pair-symmetric form, each pair once from the cells
             engine.adaptive_artificial_viscosity(sim.nb, u, v, vol, sim.all_particles("l"), h, c, sim.kernel,
                                                  self.alpha, self.eps, sim.ax, sim.ay, nf)
         else:
